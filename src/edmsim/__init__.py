@@ -1,0 +1,55 @@
+"""edmsim: EDM servo gap control simulation (Lee et al. 2016, and beyond).
+
+>>> import edmsim
+>>> result = edmsim.simulate(edmsim.lee2016(), "edm", model="nonlinear")
+>>> round(result.metrics["overshoot_pct"], 1) >= 0.0
+True
+"""
+
+from __future__ import annotations
+
+from .config import load_config, parse_config, to_toml
+from .experiments import EXPERIMENTS, Experiment, simulate
+from .params import (
+    BacklashParams,
+    DeadZoneParams,
+    DrivetrainParams,
+    ExperimentParams,
+    FrictionParams,
+    MotorParams,
+    ParameterError,
+    PIDParams,
+    ProcessParams,
+    SaturationParams,
+    SolverParams,
+    SystemParams,
+)
+from .presets import PRESETS, get_preset, lee2016
+from .result import SimulationError, SimulationResult
+
+__all__ = [
+    "EXPERIMENTS",
+    "PRESETS",
+    "BacklashParams",
+    "DeadZoneParams",
+    "DrivetrainParams",
+    "Experiment",
+    "ExperimentParams",
+    "FrictionParams",
+    "MotorParams",
+    "PIDParams",
+    "ParameterError",
+    "ProcessParams",
+    "SaturationParams",
+    "SimulationError",
+    "SimulationResult",
+    "SolverParams",
+    "SystemParams",
+    "get_preset",
+    "lee2016",
+    "load_config",
+    "parse_config",
+    "simulate",
+    "to_toml",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,74 @@
+"""TOML configuration: the full parameter set as a file, and back.
+
+A file has one table per block (``[motor]``, ``[friction]``, ...), with the field names of
+:mod:`edmsim.params`. An optional top-level ``preset = "lee2016"`` names the base; keys that
+the file leaves out keep the preset's value. Unknown keys, wrong types, NaN, infinities and
+out-of-range values are refused with one sentence naming the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from .params import BLOCKS, ParameterError, SystemParams
+from .presets import get_preset
+
+__all__ = ["load_config", "parse_config", "to_toml"]
+
+_HEADER = "# edmsim parameter set: SI units, the unit is in each name. Edit and run with\n# edmsim simulate --config FILE.toml --experiment edm --model nonlinear --out DIR\n"
+
+
+def to_toml(params: SystemParams, preset: str | None = None) -> str:
+    """The full parameter set as TOML text (``preset`` is written as the base if given)."""
+    doc: dict[str, Any] = {"preset": preset} if preset else {}
+    doc.update(params.to_dict())
+    return _HEADER + tomli_w.dumps(doc)
+
+
+def parse_config(doc: dict[str, Any], source: str = "config") -> SystemParams:
+    """Build a :class:`SystemParams` from a parsed TOML document (see the module docstring)."""
+    doc = dict(doc)
+    preset = doc.pop("preset", "lee2016")
+    if not isinstance(preset, str):
+        raise ParameterError(f"{source}: preset = {preset!r} has the wrong type: expected a preset name such as 'lee2016'.")
+    base = get_preset(preset)
+    blocks = {}
+    for section, values in doc.items():
+        if section not in BLOCKS:
+            allowed = ", ".join(["preset", *BLOCKS])
+            raise ParameterError(f"{source}: unknown key {section!r}; allowed top-level keys are {allowed}.")
+        if not isinstance(values, dict):
+            raise ParameterError(f"{source}: {section} = {values!r} has the wrong type: expected a table [{section}].")
+        names = {f.name for f in dataclasses.fields(BLOCKS[section])}
+        for key in values:
+            if key not in names:
+                raise ParameterError(
+                    f"{source}: unknown key '{section}.{key}'; allowed keys in [{section}] are {', '.join(sorted(names))}."
+                )
+        try:
+            blocks[section] = getattr(base, section).replace(**values)
+        except ParameterError as err:
+            raise ParameterError(f"{source}: {err}") from None
+    try:
+        return dataclasses.replace(base, **blocks)
+    except ParameterError as err:
+        raise ParameterError(f"{source}: {err}") from None
+
+
+def load_config(path: str | Path) -> SystemParams:
+    """Read a TOML parameter file; every error is one :class:`ParameterError` sentence."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ParameterError(f"{path}: cannot read the file ({err.strerror}).") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ParameterError(f"{path}: not valid TOML ({err}).") from None
+    return parse_config(doc, str(path))

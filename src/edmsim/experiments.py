@@ -1,0 +1,129 @@
+"""The paper's three experiments (its section 3) and the one entry point, :func:`simulate`.
+
+* ``open-loop``: a voltage step on the motor, motor speed (Fig. 9).
+* ``servo``: closed-loop PID position control of the electrode (Figs. 10-11).
+* ``edm``: the complete system, PID on the gap voltage, electrode from 280 um to the
+  reference gap at t_d,ref = 2 us (Fig. 12).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+from .params import ParameterError, SolverParams, SystemParams
+from .result import SimulationError, SimulationResult
+from .solver import layout as L
+from .solver.driver import pack, reference_gap_m, run_kernel
+
+__all__ = ["Experiment", "EXPERIMENTS", "simulate", "ideal_open_loop_speed_rad_s"]
+
+Model = Literal["linear", "nonlinear"]
+
+_MOTION_COLUMNS = (
+    "time_s",
+    "voltage_cmd_v",
+    "motor_voltage_v",
+    "current_a",
+    "motor_speed_rad_s",
+    "motor_angle_rad",
+    "electrode_position_m",
+    "electrode_velocity_m_s",
+)
+_PROCESS_COLUMNS = ("workpiece_position_m", "gap_m", "ignition_delay_s", "gap_voltage_v", "measured_gap_voltage_v")
+
+
+def ideal_open_loop_speed_rad_s(params: SystemParams) -> float:
+    """Steady speed of the linear motor under the step: ``Kt U / (R B_eq + Kt Ke)``, eqs. (1)-(2)."""
+    m, d = params.motor, params.drivetrain
+    b_eq = m.viscous_friction_nm_s_per_rad + d.screw_viscous_friction_nm_s_per_rad / d.gear_ratio**2
+    kt, ke = m.torque_constant_nm_per_a, m.back_emf_constant_v_s_per_rad
+    return kt * params.experiment.open_loop_voltage_v / (m.armature_resistance_ohm * b_eq + kt * ke)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """What an experiment runs, which signal its metrics judge, and what its CSV holds."""
+
+    name: str
+    title: str
+    figure: str
+    duration_s: Callable[[SystemParams], float]
+    tracked: str
+    tracked_unit: str
+    initial: Callable[[SystemParams], float]
+    reference: Callable[[SystemParams], float]
+    velocity: str
+    velocity_unit: str
+    csv_columns: tuple[str, ...]
+
+
+EXPERIMENTS: dict[str, Experiment] = {
+    "open-loop": Experiment(
+        name="open-loop",
+        title="Open-loop motor speed after a voltage step",
+        figure="Fig. 9",
+        duration_s=lambda p: p.experiment.open_loop_duration_s,
+        tracked="motor_speed_rad_s",
+        tracked_unit="rad_s",
+        initial=lambda p: 0.0,
+        reference=ideal_open_loop_speed_rad_s,
+        velocity="motor_speed_rad_s",
+        velocity_unit="rad_s",
+        csv_columns=_MOTION_COLUMNS,
+    ),
+    "servo": Experiment(
+        name="servo",
+        title="Closed-loop PID servo, electrode position",
+        figure="Figs. 10-11",
+        duration_s=lambda p: p.experiment.servo_duration_s,
+        tracked="electrode_position_m",
+        tracked_unit="m",
+        initial=lambda p: p.experiment.initial_electrode_position_m,
+        reference=lambda p: p.experiment.servo_target_position_m,
+        velocity="electrode_velocity_m_s",
+        velocity_unit="m_s",
+        csv_columns=_MOTION_COLUMNS,
+    ),
+    "edm": Experiment(
+        name="edm",
+        title="Complete EDM system, gap from 280 um to the reference gap",
+        figure="Fig. 12",
+        duration_s=lambda p: p.experiment.edm_duration_s,
+        tracked="gap_m",
+        tracked_unit="m",
+        initial=lambda p: p.experiment.initial_electrode_position_m,
+        reference=reference_gap_m,
+        velocity="electrode_velocity_m_s",
+        velocity_unit="m_s",
+        csv_columns=_MOTION_COLUMNS + _PROCESS_COLUMNS,
+    ),
+}
+
+
+def simulate(
+    params: SystemParams,
+    experiment: str = "edm",
+    model: Model = "nonlinear",
+    *,
+    solver: SolverParams | None = None,
+) -> SimulationResult:
+    """Run one experiment on one model and return its :class:`SimulationResult`.
+
+    ``model="linear"`` switches every servo nonlinearity off (:meth:`SystemParams.linear`);
+    the EDM process equations are the same in both. ``solver`` overrides ``params.solver``.
+    Raises :class:`SimulationError` if the integration fails (never returns NaN traces).
+    """
+    if experiment not in EXPERIMENTS:
+        raise ParameterError(f"experiment = {experiment!r} is unknown: choose one of {', '.join(map(repr, EXPERIMENTS))}.")
+    spec = EXPERIMENTS[experiment]
+    run_params = params.model(model)
+    solver = solver or run_params.solver
+    run = run_kernel(pack(run_params, experiment), spec.duration_s(run_params), solver)
+    if run.status != L.STATUS_OK:
+        raise SimulationError(f"{experiment} ({model}) failed at the solver: {run.message}.")
+    signals = {name: run.out[:, k].copy() for k, (name, _) in enumerate(L.SIGNALS)}
+    return SimulationResult(
+        experiment=spec, model=model, params=run_params, solver=solver, signals=signals, stats=run.stats
+    )

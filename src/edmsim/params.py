@@ -1,0 +1,348 @@
+"""Typed, frozen, validated parameter sets for every block of the EDM servo system.
+
+All values are SI with the unit in the field name. Every block is a keyword-only frozen
+dataclass that validates itself when it is built; a bad value raises
+:class:`ParameterError` with one sentence naming the field, the value and what is allowed.
+
+Sign convention (MODEL.md, "Conventions"): positive motor voltage turns the motor in the
+positive sense, and positive rotation moves the electrode *towards* the workpiece, i.e. it
+decreases the electrode position ``z``. The gap is ``z - w`` with ``w`` the workpiece surface.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal
+
+__all__ = [
+    "ParameterError",
+    "MotorParams",
+    "FrictionParams",
+    "DeadZoneParams",
+    "SaturationParams",
+    "BacklashParams",
+    "DrivetrainParams",
+    "PIDParams",
+    "ProcessParams",
+    "ExperimentParams",
+    "SolverParams",
+    "SystemParams",
+    "BLOCKS",
+]
+
+
+class ParameterError(ValueError):
+    """A parameter value, type or key that is not allowed (one sentence, names the field)."""
+
+
+def _rule(
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    le: float | None = None,
+    choices: tuple[str, ...] | None = None,
+) -> dict[str, Any]:
+    return {"gt": gt, "ge": ge, "le": le, "choices": choices}
+
+
+def _num(**rule: Any) -> Any:
+    return field(metadata=_rule(**rule))
+
+
+def _describe(meta: dict[str, Any]) -> str:
+    parts = []
+    if meta.get("gt") is not None:
+        parts.append(f"> {meta['gt']:g}")
+    if meta.get("ge") is not None:
+        parts.append(f">= {meta['ge']:g}")
+    if meta.get("le") is not None:
+        parts.append(f"<= {meta['le']:g}")
+    return "a finite number " + " and ".join(parts) if parts else "a finite number"
+
+
+class _Block:
+    """Validation shared by all parameter blocks: types, finiteness and ranges."""
+
+    section: ClassVar[str]
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            value = getattr(self, f.name)
+            name = f"{self.section}.{f.name}"
+            meta = f.metadata
+            if f.type in ("bool", bool):
+                if not isinstance(value, bool):
+                    raise ParameterError(f"{name} = {value!r} has the wrong type: expected true or false.")
+                continue
+            if meta.get("choices") is not None:
+                if value not in meta["choices"]:
+                    allowed = ", ".join(repr(c) for c in meta["choices"])
+                    raise ParameterError(f"{name} = {value!r} is not allowed: choose one of {allowed}.")
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(f"{name} = {value!r} has the wrong type: expected {_describe(meta)}.")
+            value = float(value)
+            object.__setattr__(self, f.name, value)
+            ok = math.isfinite(value)
+            ok = ok and (meta.get("gt") is None or value > meta["gt"])
+            ok = ok and (meta.get("ge") is None or value >= meta["ge"])
+            ok = ok and (meta.get("le") is None or value <= meta["le"])
+            if not ok:
+                raise ParameterError(f"{name} = {value!r} is not allowed: it must be {_describe(meta)}.")
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks of a block (override where needed)."""
+
+    def replace(self, **changes: Any) -> Any:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+
+@dataclass(frozen=True, kw_only=True)
+class MotorParams(_Block):
+    """Permanent-magnet DC motor, eqs. (1)-(2) of Lee et al. 2016 (corrected, MODEL.md).
+
+    The viscous friction ``B`` is linear and therefore part of the linear model too.
+    """
+
+    section: ClassVar[str] = "motor"
+    armature_resistance_ohm: float = _num(gt=0)
+    armature_inductance_h: float = _num(gt=0)
+    torque_constant_nm_per_a: float = _num(gt=0)
+    back_emf_constant_v_s_per_rad: float = _num(gt=0)
+    rotor_inertia_kg_m2: float = _num(gt=0)
+    viscous_friction_nm_s_per_rad: float = _num(ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrictionParams(_Block):
+    """Nonlinear motor-shaft friction, eq. (3): Coulomb, stiction and a Stribeck curve.
+
+    With stiction the shaft has a true stuck state: at rest it stays exactly at rest while
+    the driving torque is below ``breakaway_torque_nm``. Without it, breakaway equals
+    Coulomb. The Stribeck curve blends breakaway into Coulomb with
+    ``exp(-(omega / stribeck_velocity_rad_s)**2)``.
+    """
+
+    section: ClassVar[str] = "friction"
+    enabled: bool = True
+    coulomb_torque_nm: float = _num(ge=0)
+    stiction_enabled: bool = True
+    breakaway_torque_nm: float = _num(ge=0)
+    stribeck_enabled: bool = True
+    stribeck_velocity_rad_s: float = _num(gt=0)
+
+    def _check(self) -> None:
+        if self.stiction_enabled and self.breakaway_torque_nm < self.coulomb_torque_nm:
+            raise ParameterError(
+                f"friction.breakaway_torque_nm = {self.breakaway_torque_nm!r} is not allowed: "
+                f"it must be >= friction.coulomb_torque_nm ({self.coulomb_torque_nm!r})."
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class DeadZoneParams(_Block):
+    """Dead band on the drive input voltage (Fig. 5): ``y = 0`` for ``|x| <= d``, else ``x - d sgn(x)``."""
+
+    section: ClassVar[str] = "dead_zone"
+    enabled: bool = True
+    half_width_v: float = _num(ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SaturationParams(_Block):
+    """Amplifier output voltage limit; the PID output and anti-windup use the same limit."""
+
+    section: ClassVar[str] = "saturation"
+    enabled: bool = True
+    voltage_limit_v: float = _num(gt=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BacklashParams(_Block):
+    """Gear backlash of total width ``2 b`` at the screw side (Fig. 6b), elastic contact.
+
+    Inside the gap motor and screw are decoupled and each keeps its inertia. In contact the
+    gear transmits ``max(0, k (|phi| - b) + c dphi/dt)`` (pushing only).
+    """
+
+    section: ClassVar[str] = "backlash"
+    enabled: bool = True
+    half_width_rad: float = _num(ge=0)
+    contact_stiffness_nm_per_rad: float = _num(gt=0)
+    contact_damping_nm_s_per_rad: float = _num(ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DrivetrainParams(_Block):
+    """Gear (ratio ``n`` = motor turns per screw turn), lead screw of lead ``p``, and the ram.
+
+    ``v = (p / 2 pi) omega_screw``; the load inertia at the screw is ``J_screw + m (p/2pi)^2``.
+    """
+
+    section: ClassVar[str] = "drivetrain"
+    gear_ratio: float = _num(gt=0)
+    screw_inertia_kg_m2: float = _num(gt=0)
+    screw_viscous_friction_nm_s_per_rad: float = _num(ge=0)
+    lead_m: float = _num(gt=0)
+    ram_mass_kg: float = _num(ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PIDParams(_Block):
+    """PID of eq. (4), corrected: ``u = Kp e + Ki int(e) + Kd de/dt``, on an error in metres.
+
+    In the servo experiment ``e = z - z_ref``; in the EDM loop ``e = Kc (Vg - Vref)`` with
+    ``Kc`` in m/V, so one PID tuned on the servo loop serves both. The derivative is
+    filtered with a first-order lag ``derivative_filter_time_s``. Anti-windup is clamping:
+    the integrator holds while the output is at the amplifier limit.
+    ``sample_period_s = 0`` is the continuous controller; > 0 a sampled one with a
+    zero-order hold.
+    """
+
+    section: ClassVar[str] = "controller"
+    kp_v_per_m: float = _num(ge=0)
+    ki_v_per_m_s: float = _num(ge=0)
+    kd_v_s_per_m: float = _num(ge=0)
+    derivative_filter_time_s: float = _num(gt=0)
+    sample_period_s: float = _num(ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProcessParams(_Block):
+    """EDM process, eqs. (5)-(7): removal rate, breakdown (ignition delay), gap voltage.
+
+    The controller sees eq. (7) through a first-order averaging filter of time constant
+    ``voltage_filter_time_s`` (0: none), as a real gap-voltage sensor averages over pulses.
+    """
+
+    section: ClassVar[str] = "process"
+    open_circuit_voltage_v: float = _num(gt=0)
+    arc_voltage_v: float = _num(gt=0)
+    short_circuit_voltage_v: float = _num(ge=0)
+    gap_current_a: float = _num(gt=0)
+    pulse_on_time_s: float = _num(gt=0)
+    pulse_off_time_s: float = _num(gt=0)
+    removal_constant: float = _num(ge=0)
+    material_factor_m3_per_j: float = _num(ge=0)
+    electrode_area_m2: float = _num(gt=0)
+    breakdown_coefficient: float = _num(gt=0)
+    breakdown_exponent: float = _num(gt=0)
+    reference_ignition_delay_s: float = _num(gt=0)
+    control_gain_m_per_v: float = _num(gt=0)
+    voltage_filter_time_s: float = _num(ge=0)
+    sparking_frequency: Literal["ignition_delay", "fixed"] = field(
+        metadata=_rule(choices=("ignition_delay", "fixed"))
+    )
+
+    def _check(self) -> None:
+        if self.arc_voltage_v >= self.open_circuit_voltage_v:
+            raise ParameterError(
+                f"process.arc_voltage_v = {self.arc_voltage_v!r} is not allowed: it must be "
+                f"< process.open_circuit_voltage_v ({self.open_circuit_voltage_v!r})."
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExperimentParams(_Block):
+    """Inputs and durations of the paper's three experiments (its section 3)."""
+
+    section: ClassVar[str] = "experiment"
+    open_loop_voltage_v: float = _num(gt=0)
+    open_loop_duration_s: float = _num(gt=0)
+    servo_duration_s: float = _num(gt=0)
+    edm_duration_s: float = _num(gt=0)
+    initial_electrode_position_m: float = _num(gt=0)
+    servo_target_position_m: float = _num(ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SolverParams(_Block):
+    """Adaptive Dormand-Prince 5(4) with event location at every switch.
+
+    ``atol`` is relative to a per-state scale (1 A, 1 rad/s, 1 rad, 1 V, 1 um, 1 J).
+    """
+
+    section: ClassVar[str] = "solver"
+    rtol: float = _num(gt=0, le=0.1)
+    atol: float = _num(gt=0, le=0.1)
+    max_step_s: float = _num(gt=0)
+    output_interval_s: float = _num(gt=0)
+    max_steps: float = _num(ge=1)
+
+
+BLOCKS: dict[str, type[_Block]] = {
+    cls.section: cls
+    for cls in (
+        MotorParams,
+        FrictionParams,
+        DeadZoneParams,
+        SaturationParams,
+        BacklashParams,
+        DrivetrainParams,
+        PIDParams,
+        ProcessParams,
+        ExperimentParams,
+        SolverParams,
+    )
+}
+
+_NONLINEAR_BLOCKS = ("friction", "dead_zone", "saturation", "backlash")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SystemParams:
+    """The whole system: one block per section, as in the TOML file."""
+
+    motor: MotorParams
+    friction: FrictionParams
+    dead_zone: DeadZoneParams
+    saturation: SaturationParams
+    backlash: BacklashParams
+    drivetrain: DrivetrainParams
+    controller: PIDParams
+    process: ProcessParams
+    experiment: ExperimentParams
+    solver: SolverParams
+
+    def __post_init__(self) -> None:
+        for name, cls in BLOCKS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ParameterError(f"{name} = {getattr(self, name)!r} has the wrong type: expected {cls.__name__}.")
+        if self.experiment.servo_target_position_m >= self.experiment.initial_electrode_position_m:
+            raise ParameterError(
+                f"experiment.servo_target_position_m = {self.experiment.servo_target_position_m!r} is not allowed: "
+                f"it must be < experiment.initial_electrode_position_m ({self.experiment.initial_electrode_position_m!r})."
+            )
+
+    def linear(self) -> SystemParams:
+        """The linear model: every servo nonlinearity off (friction, dead zone, saturation, backlash)."""
+        changes = {name: getattr(self, name).replace(enabled=False) for name in _NONLINEAR_BLOCKS}
+        return dataclasses.replace(self, **changes)
+
+    def model(self, name: Literal["linear", "nonlinear"]) -> SystemParams:
+        """``"linear"`` gives :meth:`linear`; ``"nonlinear"`` gives these parameters unchanged."""
+        if name == "linear":
+            return self.linear()
+        if name == "nonlinear":
+            return self
+        raise ParameterError(f"model = {name!r} is not allowed: choose 'linear' or 'nonlinear'.")
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Nested plain dict, section -> field -> value (the TOML layout)."""
+        return {name: dataclasses.asdict(getattr(self, name)) for name in BLOCKS}
+
+    def with_values(self, values: dict[str, Any]) -> SystemParams:
+        """A copy with dotted-path values changed, e.g. ``{"controller.kp_v_per_m": 3e5}``."""
+        sections: dict[str, dict[str, Any]] = {}
+        for path, value in values.items():
+            section, _, key = path.partition(".")
+            if section not in BLOCKS or key not in {f.name for f in dataclasses.fields(BLOCKS[section])}:
+                raise ParameterError(f"parameter path {path!r} is unknown: use 'section.field', e.g. 'controller.kp_v_per_m'.")
+            sections.setdefault(section, {})[key] = value
+        return dataclasses.replace(
+            self, **{s: getattr(self, s).replace(**kv) for s, kv in sections.items()}
+        )

@@ -1,0 +1,20 @@
+"""Published parameter sets, each in its own module with a citation for every value."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from ..params import ParameterError, SystemParams
+from .lee2016 import lee2016
+
+__all__ = ["PRESETS", "get_preset", "lee2016"]
+
+PRESETS: dict[str, Callable[[], SystemParams]] = {"lee2016": lee2016}
+
+
+def get_preset(name: str) -> SystemParams:
+    """The preset called ``name``."""
+    try:
+        return PRESETS[name]()
+    except KeyError:
+        raise ParameterError(f"preset = {name!r} is unknown: choose one of {', '.join(map(repr, PRESETS))}.") from None

@@ -1,0 +1,159 @@
+"""Preset ``lee2016``: the structure of Lee, Yahya, Khamis & Samion (2016), with values.
+
+Lee et al., "Nonlinear Servomotor in Single Pulse Simulation of Electrical Discharge
+Machining System Modeling", IJEECS 1(2), 319-328, 2016. The paper's numeric tables did not
+survive (MODEL.md, "What is not known"), so every value below says where it comes from:
+
+* **paper**: the value is in the surviving text.
+* **CTMS**: Control Tutorials for MATLAB and Simulink, "DC Motor Position: System
+  Modeling" (Messner & Tilbury, University of Michigan), the documented starting point in
+  MODEL.md.
+* **EDM literature**: the generator ranges quoted in MODEL.md (open voltage 80-300 V, arc
+  voltage 20-25 V, t_on and t_off 1-1000 us, gap current 1-50 A, gaps 10-50 um).
+* **chosen**: no source gives the value; the reason is stated.
+
+Motor (eqs. 1-2)
+    R = 4 ohm, Kt = Ke = 0.0274, J = 3.2284e-6 kg m^2, B = 3.5077e-6 N m s: CTMS.
+    L = 2.75e-4 H: chosen. CTMS gives 2.75e-6 H (an electrical time constant of 0.69 us),
+    about 100x below the 0.1-1 mH of small PMDC servos of this resistance; 0.275 mH gives
+    L/R = 69 us, inside that range, and keeps the model from needlessly stiff.
+Friction (eq. 3)
+    Coulomb 2.0e-3 N m: chosen, 1.2 % of the 0.164 N m stall torque at 24 V (a no-load
+    current of 73 mA). Breakaway 3.0e-3 N m: chosen, 1.5x Coulomb, a common stiction
+    ratio. Stribeck speed 5 rad/s: chosen, 0.6 % of the 876 rad/s no-load speed.
+Dead zone (Fig. 5)
+    0.3 V: chosen, about 1 % of the 24 V supply, a typical PWM amplifier dead band.
+Saturation
+    24 V: chosen, the supply of a small servo amplifier.
+Backlash (Fig. 6b)
+    half width 1.75e-3 rad at the screw (0.2 deg total, 1.4 um of electrode travel):
+    chosen, typical of a commercial spur gear pair. Contact stiffness 1e3 N m/rad: chosen,
+    a gear-mesh resonance near 1.2 kHz. Damping 0.4 N m s/rad: chosen, a damping ratio of
+    about 0.05 of that resonance.
+Drivetrain (section 2.2.2, Fig. 6a)
+    gear ratio 10, lead 5 mm: chosen, a 5 mm ball screw with a 10:1 reduction gives
+    70 mm/s at no-load speed, the tens of mm/s of real EDM axes (MODEL.md).
+    Screw inertia 1.5e-5 kg m^2: a steel screw of 16 mm diameter and 0.3 m length
+    (0.5 rho pi r^4 L). Screw viscous friction 1e-4 N m s/rad: chosen (bearings and nut).
+    Ram mass 5 kg: chosen, a small die-sinking quill with electrode holder.
+Controller (eq. 4)
+    Gains tuned on the *linear* servo model, as the paper did: see ``tuning`` in the
+    experiments module and the report. Kp = 2e5 V/m, Ki = 2e5 V/(m s), Kd = 4e3 V s/m,
+    derivative filter 0.5 ms: chosen there.
+EDM process (eqs. 5-7)
+    eq. (6): 1.04e25, 6.57 with delta in m and t_d in s: paper. Reference ignition delay
+    2 us (21.13 um): paper. Open-circuit 120 V, arc 25 V, 10 A, t_on = t_off = 10 us: EDM
+    literature, mid-range. Short-circuit voltage 0 V: chosen (MODEL.md: "near zero").
+    C = 1 (dimensionless) and alpha = 1.47e-12 m^3/J: chosen, 10 mm^3/min at the
+    reference gap, typical of 10 A roughing. Electrode area 1 cm^2: chosen.
+    Control gain Kc: chosen as ``1 / (dVg/d delta)`` at the reference gap, so that the
+    PID tuned on the position loop sees the same loop gain in the EDM loop near the
+    reference. Gap-voltage averaging filter 0.2 ms: chosen, about ten pulse periods; the
+    paper's "average gap voltage" implies an average, and without it each short circuit
+    steps the measured voltage and kicks the derivative term.
+Experiments (section 3)
+    start at 280 um: paper. Servo target 21.13 um: paper (the reference gap). Open-loop
+    step 12 V: chosen, half the supply. Durations: chosen, long enough to settle.
+"""
+
+from __future__ import annotations
+
+from ..blocks.process import gap_for_ignition_delay_m
+from ..params import (
+    BacklashParams,
+    DeadZoneParams,
+    DrivetrainParams,
+    ExperimentParams,
+    FrictionParams,
+    MotorParams,
+    PIDParams,
+    ProcessParams,
+    SaturationParams,
+    SolverParams,
+    SystemParams,
+)
+
+__all__ = ["lee2016"]
+
+_BREAKDOWN_COEFFICIENT = 1.04e25  # paper, eq. (6)
+_BREAKDOWN_EXPONENT = 6.57  # paper, eq. (6)
+_REFERENCE_DELAY_S = 2.0e-6  # paper, Fig. 12
+_OPEN_V, _ARC_V, _ON_S, _OFF_S = 120.0, 25.0, 10e-6, 10e-6  # EDM literature
+
+
+def _gap_voltage_slope_v_per_m() -> float:
+    """dVg/d delta at the reference gap, from eqs. (6)-(7)."""
+    td = _REFERENCE_DELAY_S
+    gap = gap_for_ignition_delay_m(td, _BREAKDOWN_COEFFICIENT, _BREAKDOWN_EXPONENT)
+    dvg_dtd = (_OPEN_V * (_ON_S + _OFF_S) - _ARC_V * _ON_S) / (_ON_S + _OFF_S + td) ** 2
+    return dvg_dtd * _BREAKDOWN_EXPONENT * td / gap
+
+
+def lee2016() -> SystemParams:
+    """The ``lee2016`` preset (nonlinear model; ``.linear()`` gives the linear one)."""
+    return SystemParams(
+        motor=MotorParams(
+            armature_resistance_ohm=4.0,
+            armature_inductance_h=2.75e-4,
+            torque_constant_nm_per_a=0.0274,
+            back_emf_constant_v_s_per_rad=0.0274,
+            rotor_inertia_kg_m2=3.2284e-6,
+            viscous_friction_nm_s_per_rad=3.5077e-6,
+        ),
+        friction=FrictionParams(
+            enabled=True,
+            coulomb_torque_nm=2.0e-3,
+            stiction_enabled=True,
+            breakaway_torque_nm=3.0e-3,
+            stribeck_enabled=True,
+            stribeck_velocity_rad_s=5.0,
+        ),
+        dead_zone=DeadZoneParams(enabled=True, half_width_v=0.3),
+        saturation=SaturationParams(enabled=True, voltage_limit_v=24.0),
+        backlash=BacklashParams(
+            enabled=True,
+            half_width_rad=1.75e-3,
+            contact_stiffness_nm_per_rad=1.0e3,
+            contact_damping_nm_s_per_rad=0.4,
+        ),
+        drivetrain=DrivetrainParams(
+            gear_ratio=10.0,
+            screw_inertia_kg_m2=1.5e-5,
+            screw_viscous_friction_nm_s_per_rad=1.0e-4,
+            lead_m=5.0e-3,
+            ram_mass_kg=5.0,
+        ),
+        controller=PIDParams(
+            kp_v_per_m=2.0e5,
+            ki_v_per_m_s=2.0e5,
+            kd_v_s_per_m=4.0e3,
+            derivative_filter_time_s=5.0e-4,
+            sample_period_s=0.0,
+        ),
+        process=ProcessParams(
+            open_circuit_voltage_v=_OPEN_V,
+            arc_voltage_v=_ARC_V,
+            short_circuit_voltage_v=0.0,
+            gap_current_a=10.0,
+            pulse_on_time_s=_ON_S,
+            pulse_off_time_s=_OFF_S,
+            removal_constant=1.0,
+            material_factor_m3_per_j=1.47e-12,
+            electrode_area_m2=1.0e-4,
+            breakdown_coefficient=_BREAKDOWN_COEFFICIENT,
+            breakdown_exponent=_BREAKDOWN_EXPONENT,
+            reference_ignition_delay_s=_REFERENCE_DELAY_S,
+            control_gain_m_per_v=float(f"{1.0 / _gap_voltage_slope_v_per_m():.4g}"),
+            sparking_frequency="ignition_delay",
+            voltage_filter_time_s=2.0e-4,
+        ),
+        experiment=ExperimentParams(
+            open_loop_voltage_v=12.0,
+            open_loop_duration_s=0.1,
+            servo_duration_s=0.2,
+            edm_duration_s=0.2,
+            initial_electrode_position_m=280e-6,
+            servo_target_position_m=21.13e-6,
+        ),
+        solver=SolverParams(rtol=1e-6, atol=1e-9, max_step_s=2e-4, output_interval_s=1e-5, max_steps=2_000_000),
+    )

@@ -1,0 +1,98 @@
+"""The one result type: named signals with units, the parameters that made them, solver
+statistics, metrics, ``to_pandas()``, ``to_csv()`` and ``plot()``."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .metrics import step_metrics
+from .params import SolverParams, SystemParams
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+    from matplotlib.axes import Axes
+
+    from .experiments import Experiment
+
+__all__ = ["SimulationResult", "SimulationError", "write_atomic"]
+
+
+class SimulationError(RuntimeError):
+    """The solver could not finish a run; the message says what to change."""
+
+
+def write_atomic(path: Path, write: Any) -> None:
+    """Write a file through a temporary file in the same folder, then rename it into place,
+    so that an interrupted run never leaves a half-written result. ``write(tmp_path)``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Signals of one run, SI with the unit in the name: ``result["gap_m"]``."""
+
+    experiment: Experiment
+    model: str
+    params: SystemParams
+    solver: SolverParams
+    signals: dict[str, np.ndarray] = field(repr=False)
+    stats: dict[str, int]
+    status: str = "success"
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal {name!r}; available: {', '.join(self.signals)}") from None
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.signals["time_s"]
+
+    @cached_property
+    def metrics(self) -> dict[str, float | None]:
+        """Step metrics of the experiment's tracked signal (see :func:`edmsim.metrics.step_metrics`)."""
+        spec = self.experiment
+        return step_metrics(
+            self.time_s,
+            self[spec.tracked],
+            initial=spec.initial(self.params),
+            reference=spec.reference(self.params),
+            unit=spec.tracked_unit,
+            velocity=self[spec.velocity],
+            velocity_unit=spec.velocity_unit,
+        )
+
+    def to_pandas(self) -> pd.DataFrame:
+        """All signals as a DataFrame indexed by ``time_s``."""
+        import pandas as pd
+
+        return pd.DataFrame(self.signals).set_index("time_s")
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the experiment's CSV columns (SI, unit in the name), atomically."""
+        path = Path(path)
+        frame = self.to_pandas().reset_index()[list(self.experiment.csv_columns)]
+        write_atomic(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))
+        return path
+
+    def plot(self, ax: Axes | None = None, **kwargs: Any) -> Axes:
+        """Plot the tracked signal against time (ms, um or rad/s); returns the axes."""
+        from .plotting import plot_tracked
+
+        return plot_tracked([self], ax=ax, **kwargs)

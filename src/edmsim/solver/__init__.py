@@ -1,0 +1,1 @@
+"""Solver: the compiled kernel (``kernel``), its array layout (``layout``) and the driver."""
