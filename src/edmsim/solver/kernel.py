@@ -365,6 +365,22 @@ def signals(t, x, mode, ctrl, p, out):
     out[S_SMODE] = mode[M_STOP]
 
 
+@njit(cache=True)
+def initialise(y, mode, ctrl, p, g):
+    """Modes and controller memory at t = 0: a shaft at rest with dry friction starts stuck,
+    the gear in the middle of its backlash, the integrator running unless already limited."""
+    if p[P_TS] > 0.0:
+        mode[M_FRICTION] = FR_STUCK if y[X_WM] == 0.0 else (FR_POS if y[X_WM] > 0.0 else FR_NEG)
+    mode[M_BACKLASH] = BL_GAP if p[P_BL_ON] > 0.5 else BL_RIGID
+    mode[M_STOP] = ST_FREE if int(p[P_EXP]) == EXP_EDM else ST_NONE
+    if p[P_TSAMP] > 0.0 and int(p[P_EXP]) != EXP_OPEN_LOOP:
+        ctrl[C_EPREV] = control_error(y, mode, p)
+        sample_controller(0.0, y, mode, ctrl, p)
+    else:
+        ctrl[C_NEXT] = np.inf
+    settle_modes(y, mode, ctrl, p, g, -1)
+
+
 # --- integrator ---------------------------------------------------------------------------------
 @njit(cache=True)
 def _dp_step(t, y, f0, h, mode, ctrl, p, k2, k3, k4, k5, k6, f1, tmp, y1, err):
@@ -446,18 +462,7 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps):
     ctrl = np.zeros(N_CTRL)
     mode = np.zeros(N_MODES, dtype=np.int64)
 
-    # initial modes
-    if p[P_TS] > 0.0:
-        mode[M_FRICTION] = FR_STUCK if y[X_WM] == 0.0 else (FR_POS if y[X_WM] > 0.0 else FR_NEG)
-    mode[M_BACKLASH] = BL_GAP if p[P_BL_ON] > 0.5 else BL_RIGID
-    mode[M_STOP] = ST_FREE if int(p[P_EXP]) == EXP_EDM else ST_NONE
-    settle_modes(y, mode, ctrl, p, g_tmp, -1)
-    if p[P_TSAMP] > 0.0 and int(p[P_EXP]) != EXP_OPEN_LOOP:
-        ctrl[C_EPREV] = control_error(y, mode, p)
-        sample_controller(0.0, y, mode, ctrl, p)
-    else:
-        ctrl[C_NEXT] = np.inf
-
+    initialise(y, mode, ctrl, p, g_tmp)
     t = 0.0
     signals(t, y, mode, ctrl, p, out[0])
     k_out = 1
