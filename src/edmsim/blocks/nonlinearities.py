@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .._jit import jit
 
 __all__ = ["dead_zone", "saturation", "kinetic_friction_nm", "backlash_play"]
 
 
-@njit(cache=True)
+@jit
 def dead_zone(x: float, half_width: float) -> float:
     """Dead zone, Fig. 5: ``0`` for ``|x| <= d``, else ``x - d sgn(x)``.
 
@@ -25,7 +25,7 @@ def dead_zone(x: float, half_width: float) -> float:
     return 0.0
 
 
-@njit(cache=True)
+@jit
 def saturation(x: float, limit: float) -> float:
     """Symmetric saturation: ``x`` clipped to ``[-limit, limit]``.
 
@@ -35,7 +35,7 @@ def saturation(x: float, limit: float) -> float:
     return min(max(x, -limit), limit)
 
 
-@njit(cache=True)
+@jit
 def kinetic_friction_nm(
     speed_rad_s: float,
     direction: float,
@@ -57,7 +57,7 @@ def kinetic_friction_nm(
     return direction * coulomb_nm
 
 
-@njit(cache=True)
+@jit
 def backlash_play(x: float, y_previous: float, half_width: float) -> float:
     """Ideal (massless) backlash, Fig. 6b: the output follows the input only in contact.
 

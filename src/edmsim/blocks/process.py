@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .._jit import jit
 
 __all__ = ["ignition_delay_s", "gap_for_ignition_delay_m", "gap_voltage_v", "removal_rate_m3_s", "sparking_frequency_hz"]
 
 
-@njit(cache=True)
+@jit
 def ignition_delay_s(gap_m: float, coefficient: float, exponent: float) -> float:
     """Breakdown model, eq. (6): ignition delay from the gap width.
 
@@ -26,13 +26,13 @@ def ignition_delay_s(gap_m: float, coefficient: float, exponent: float) -> float
     return coefficient * gap_m**exponent
 
 
-@njit(cache=True)
+@jit
 def gap_for_ignition_delay_m(delay_s: float, coefficient: float, exponent: float) -> float:
     """Inverse of eq. (6): the gap whose ignition delay is ``delay_s``."""
     return (delay_s / coefficient) ** (1.0 / exponent)
 
 
-@njit(cache=True)
+@jit
 def gap_voltage_v(
     delay_s: float, open_circuit_v: float, arc_v: float, on_time_s: float, off_time_s: float
 ) -> float:
@@ -48,7 +48,7 @@ def gap_voltage_v(
     return (open_circuit_v * delay_s + arc_v * on_time_s) / (on_time_s + off_time_s + delay_s)
 
 
-@njit(cache=True)
+@jit
 def sparking_frequency_hz(delay_s: float, on_time_s: float, off_time_s: float, fixed: bool) -> float:
     """Sparking frequency ``F_s`` of eq. (5).
 
@@ -60,7 +60,7 @@ def sparking_frequency_hz(delay_s: float, on_time_s: float, off_time_s: float, f
     return 1.0 / (delay_s + on_time_s + off_time_s)
 
 
-@njit(cache=True)
+@jit
 def removal_rate_m3_s(
     removal_constant: float,
     material_factor_m3_per_j: float,

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from .._jit import jit
 
 from ..blocks.nonlinearities import dead_zone, kinetic_friction_nm, saturation
 from ..blocks.process import gap_voltage_v, ignition_delay_s, removal_rate_m3_s, sparking_frequency_hz
@@ -43,16 +43,17 @@ E1, E3, E4, E5, E6, E7 = (
 C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
 
 MAX_EVENTS = 200_000
+N_WORK = 12  # scratch rows of the integrator
 
 
 # --- physics ---------------------------------------------------------------------------------
-@njit(cache=True)
+@jit
 def electrode_position(x, p):
     """Electrode position ``z = z0 - (p / 2 pi) theta_screw`` (positive rotation feeds down)."""
     return p[P_Z0] - p[P_R] * x[X_THS]
 
 
-@njit(cache=True)
+@jit
 def process_state(x, mode, p):
     """Gap, ignition delay (eq. 6) and average gap voltage (eq. 7); contact is a short circuit."""
     gap = electrode_position(x, p) - x[X_W]
@@ -62,7 +63,7 @@ def process_state(x, mode, p):
     return gap, td, gap_voltage_v(td, p[P_VMAX], p[P_VARC], p[P_TON], p[P_TOFF])
 
 
-@njit(cache=True)
+@jit
 def control_error(x, mode, p):
     """Controller input in metres: ``z - z_ref`` (servo) or ``Kc (Vg - Vref)`` (EDM)."""
     exp = int(p[P_EXP])
@@ -73,18 +74,18 @@ def control_error(x, mode, p):
     return 0.0
 
 
-@njit(cache=True)
+@jit
 def measured_gap_voltage(x, mode, p):
     """The gap voltage the controller sees: the averaging filter's output, or eq. (7) itself."""
     return x[X_VGF] if p[P_TVG] > 0.0 else process_state(x, mode, p)[2]
 
 
-@njit(cache=True)
+@jit
 def limit(u, p):
     return saturation(u, p[P_VLIM]) if p[P_SAT_ON] > 0.5 else u
 
 
-@njit(cache=True)
+@jit
 def drive(x, mode, ctrl, p):
     """Controller output ``(limited command, unlimited PID sum, error)``; eq. (4) corrected.
 
@@ -101,7 +102,7 @@ def drive(x, mode, ctrl, p):
     return limit(u, p), u, e
 
 
-@njit(cache=True)
+@jit
 def motor_voltage(u_cmd, p):
     """Amplifier: saturation, then the drive dead band (Fig. 5)."""
     v = limit(u_cmd, p)
@@ -110,7 +111,7 @@ def motor_voltage(u_cmd, p):
     return v
 
 
-@njit(cache=True)
+@jit
 def contact_torque(x, mode, p):
     """Gear contact torque at the screw and its damping loss power (pushing-only Kelvin-Voigt)."""
     bm = mode[M_BACKLASH]
@@ -128,24 +129,24 @@ def contact_torque(x, mode, p):
     return tc, tc * dphi - p[P_BL_K] * defl * dphi
 
 
-@njit(cache=True)
+@jit
 def load_inertia(p):
     """Inertia at the screw: ``J_screw + m (p / 2 pi)^2``."""
     return p[P_JS] + p[P_MASS] * p[P_R] * p[P_R]
 
 
-@njit(cache=True)
+@jit
 def breakaway_torque(p):
     return p[P_TS]
 
 
-@njit(cache=True)
+@jit
 def applied_motor_torque(x, mode, p):
     """Torque on the motor shaft other than its own friction (at rest): ``Kt i - T_c / n``."""
     return p[P_KT] * x[X_I] - contact_torque(x, mode, p)[0] / p[P_N]
 
 
-@njit(cache=True)
+@jit
 def rhs(t, x, mode, ctrl, p, dx):
     """Right-hand side in the current mode: eqs. (1)-(3), drivetrain, PID (4), eq. (5)."""
     u_cmd, u_raw, e = drive(x, mode, ctrl, p)
@@ -209,7 +210,7 @@ def rhs(t, x, mode, ctrl, p, dx):
     dx[X_EIMP] = 0.0
 
 
-@njit(cache=True)
+@jit
 def guards(x, mode, ctrl, p, g):
     """Switching functions of the current mode: positive inside the mode, a crossing below 0 leaves it."""
     for k in range(N_GUARDS):
@@ -242,7 +243,7 @@ def guards(x, mode, ctrl, p, g):
         g[G_INTEGRATOR] = margin if mode[M_INTEGRATOR] == IN_RUN else -margin
 
 
-@njit(cache=True)
+@jit
 def kinetic_energy(x, mode, p):
     if mode[M_BACKLASH] == BL_RIGID:
         jeq = p[P_JM] + load_inertia(p) / (p[P_N] * p[P_N])
@@ -250,7 +251,7 @@ def kinetic_energy(x, mode, p):
     return 0.5 * p[P_JM] * x[X_WM] ** 2 + 0.5 * load_inertia(p) * x[X_WS] ** 2
 
 
-@njit(cache=True)
+@jit
 def _stop_shaft(x, mode, p, motor, screw):
     """Set speeds to zero; the kinetic energy removed goes to the reset-loss account."""
     before = kinetic_energy(x, mode, p)
@@ -265,7 +266,7 @@ def _stop_shaft(x, mode, p, motor, screw):
     x[X_EIMP] += before - kinetic_energy(x, mode, p)
 
 
-@njit(cache=True)
+@jit
 def transition(k, x, mode, p):
     """Apply the mode change of guard ``k`` at a located crossing (with its state resets)."""
     if k == G_FRICTION:
@@ -295,7 +296,7 @@ def transition(k, x, mode, p):
             mode[M_STOP] = ST_FREE
 
 
-@njit(cache=True)
+@jit
 def settle_modes(x, mode, ctrl, p, g, skip):
     """Apply every transition whose guard is already violated (other than ``skip``)."""
     for _ in range(8):
@@ -310,7 +311,7 @@ def settle_modes(x, mode, ctrl, p, g, skip):
             return
 
 
-@njit(cache=True)
+@jit
 def sample_controller(t, x, mode, ctrl, p):
     """Sampled PID with zero-order hold: forward-Euler integral, filtered backward difference."""
     ts = p[P_TSAMP]
@@ -325,47 +326,47 @@ def sample_controller(t, x, mode, ctrl, p):
     ctrl[C_NEXT] = t + ts
 
 
-@njit(cache=True)
-def signals(t, x, mode, ctrl, p, out):
-    """One row of output signals (layout.SIGNALS) from a state."""
+@jit
+def signals(t, x, mode, ctrl, p, out, row):
+    """Row ``row`` of the output signals (layout.SIGNALS) from a state."""
     u_cmd, _, e = drive(x, mode, ctrl, p)
     gap, td, vg = process_state(x, mode, p)
     n = p[P_N]
-    out[S_T] = t
-    out[S_UCMD] = u_cmd
-    out[S_UMOT] = motor_voltage(u_cmd, p)
-    out[S_I] = x[X_I]
-    out[S_WM] = x[X_WM]
-    out[S_THM] = x[X_THM]
-    out[S_WS] = x[X_WS]
-    out[S_Z] = electrode_position(x, p)
-    out[S_VZ] = -p[P_R] * x[X_WS]
-    out[S_W] = x[X_W]
-    out[S_GAP] = gap
-    out[S_TD] = td
-    out[S_VG] = vg
-    out[S_VGM] = measured_gap_voltage(x, mode, p)
-    out[S_ERR] = e
-    out[S_EIN] = x[X_EIN]
-    out[S_ECU] = x[X_ECU]
-    out[S_EFR] = x[X_EFR]
-    out[S_ECT] = x[X_ECT]
-    out[S_EIMP] = x[X_EIMP]
-    out[S_EKIN] = kinetic_energy(x, mode, p)
-    out[S_EMAG] = 0.5 * p[P_LA] * x[X_I] ** 2
+    out[row, S_T] = t
+    out[row, S_UCMD] = u_cmd
+    out[row, S_UMOT] = motor_voltage(u_cmd, p)
+    out[row, S_I] = x[X_I]
+    out[row, S_WM] = x[X_WM]
+    out[row, S_THM] = x[X_THM]
+    out[row, S_WS] = x[X_WS]
+    out[row, S_Z] = electrode_position(x, p)
+    out[row, S_VZ] = -p[P_R] * x[X_WS]
+    out[row, S_W] = x[X_W]
+    out[row, S_GAP] = gap
+    out[row, S_TD] = td
+    out[row, S_VG] = vg
+    out[row, S_VGM] = measured_gap_voltage(x, mode, p)
+    out[row, S_ERR] = e
+    out[row, S_EIN] = x[X_EIN]
+    out[row, S_ECU] = x[X_ECU]
+    out[row, S_EFR] = x[X_EFR]
+    out[row, S_ECT] = x[X_ECT]
+    out[row, S_EIMP] = x[X_EIMP]
+    out[row, S_EKIN] = kinetic_energy(x, mode, p)
+    out[row, S_EMAG] = 0.5 * p[P_LA] * x[X_I] ** 2
     eel = 0.0
     if mode[M_BACKLASH] == BL_POS or mode[M_BACKLASH] == BL_NEG:
         phi = x[X_THM] / n - x[X_THS]
         defl = abs(phi) - p[P_BL_B]
         if defl > 0.0:
             eel = 0.5 * p[P_BL_K] * defl * defl
-    out[S_EEL] = eel
-    out[S_FMODE] = mode[M_FRICTION]
-    out[S_BMODE] = mode[M_BACKLASH]
-    out[S_SMODE] = mode[M_STOP]
+    out[row, S_EEL] = eel
+    out[row, S_FMODE] = mode[M_FRICTION]
+    out[row, S_BMODE] = mode[M_BACKLASH]
+    out[row, S_SMODE] = mode[M_STOP]
 
 
-@njit(cache=True)
+@jit
 def initialise(y, mode, ctrl, p, g):
     """Modes and controller memory at t = 0: a shaft at rest with dry friction starts stuck,
     the gear in the middle of its backlash, the integrator running unless already limited."""
@@ -382,7 +383,7 @@ def initialise(y, mode, ctrl, p, g):
 
 
 # --- integrator ---------------------------------------------------------------------------------
-@njit(cache=True)
+@jit
 def _dp_step(t, y, f0, h, mode, ctrl, p, k2, k3, k4, k5, k6, f1, tmp, y1, err):
     """One Dormand-Prince 5(4) step from ``(t, y)`` with ``f0 = f(t, y)``; FSAL ``f1 = f(t+h, y1)``."""
     ns = y.shape[0]
@@ -408,7 +409,7 @@ def _dp_step(t, y, f0, h, mode, ctrl, p, k2, k3, k4, k5, k6, f1, tmp, y1, err):
         err[j] = h * (E1 * f0[j] + E3 * k3[j] + E4 * k4[j] + E5 * k5[j] + E6 * k6[j] + E7 * f1[j])
 
 
-@njit(cache=True)
+@jit
 def _hermite(y0, f0, y1, f1, h, s, out):
     """Cubic Hermite interpolant on a step, at fraction ``s`` in [0, 1]."""
     s2 = s * s
@@ -421,7 +422,7 @@ def _hermite(y0, f0, y1, f1, h, s, out):
         out[j] = h00 * y0[j] + h10 * h * f0[j] + h01 * y1[j] + h11 * h * f1[j]
 
 
-@njit(cache=True)
+@jit
 def _locate(k, y0, f0, y1, f1, h, mode, ctrl, p, tmp, g):
     """Fraction of the step where guard ``k`` first goes below zero (bisection, right end)."""
     lo, hi = 0.0, 1.0
@@ -442,29 +443,27 @@ def _locate(k, y0, f0, y1, f1, h, mode, ctrl, p, tmp, g):
     return hi
 
 
-@njit(cache=True)
-def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps):
-    """Integrate the system from ``x0`` at t = 0 to ``t_end``.
+@jit
+def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats, work, mode, ctrl, g):
+    """Integrate the system from ``x0`` at t = 0 to ``t_end``; returns the status code.
 
-    Returns ``(out, x_end, mode_end, stats, status)``: ``out`` holds one row of signals
-    every ``dt_out`` (cubic Hermite interpolation inside steps that never cross a switch).
+    The caller provides every buffer (so that this loop needs no reference counting):
+    ``out`` (n_out, N_SIGNALS) receives one row of signals every ``dt_out`` (cubic Hermite
+    interpolation inside steps that never cross a switch), ``stats`` (N_STATS) zeros,
+    ``work`` (N_WORK, N_STATES) scratch whose row 0 holds the final state, ``mode``
+    (N_MODES) zeros, ``ctrl`` (N_CTRL) zeros and ``g`` (2, N_GUARDS) scratch.
     """
     ns = N_STATES
-    n_out = int(math.floor(t_end / dt_out + 1e-9)) + 1
-    out = np.full((n_out, N_SIGNALS), np.nan)
-    stats = np.zeros(N_STATS, dtype=np.int64)
-    y = x0.copy()
-    f0 = np.empty(ns)
-    k2, k3, k4, k5, k6 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-    f1, tmp, y1, err, yi = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-    g_end = np.empty(N_GUARDS)
-    g_tmp = np.empty(N_GUARDS)
-    ctrl = np.zeros(N_CTRL)
-    mode = np.zeros(N_MODES, dtype=np.int64)
+    n_out = out.shape[0]
+    for j in range(ns):
+        work[0, j] = x0[j]
+    y, f0, k2, k3, k4, k5, k6 = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
+    f1, tmp, y1, err, yi = work[7], work[8], work[9], work[10], work[11]
+    g_end, g_tmp = g[0], g[1]
 
     initialise(y, mode, ctrl, p, g_tmp)
     t = 0.0
-    signals(t, y, mode, ctrl, p, out[0])
+    signals(t, y, mode, ctrl, p, out, 0)
     k_out = 1
     rhs(t, y, mode, ctrl, p, f0)
     stats[ST_RHS] += 1
@@ -534,7 +533,7 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps):
             tk = k_out * dt_out
             s = (tk - t) / h_done if h_done > 0.0 else 1.0
             _hermite(y, f0, y1, f1, h_done, min(max(s, 0.0), 1.0), yi)
-            signals(tk, yi, mode, ctrl, p, out[k_out])
+            signals(tk, yi, mode, ctrl, p, out, k_out)
             k_out += 1
         for j in range(ns):
             y[j] = y1[j]
@@ -562,6 +561,6 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps):
             h = h_prop if hit else h * factor
     if status == STATUS_OK:
         while k_out < n_out:  # rounding at the very end: the final state
-            signals(k_out * dt_out, y, mode, ctrl, p, out[k_out])
+            signals(k_out * dt_out, y, mode, ctrl, p, out, k_out)
             k_out += 1
-    return out, y, mode, stats, status
+    return status

@@ -47,7 +47,7 @@ def solve_reference(
 
     events = [make_event(k) for k in range(L.N_GUARDS)]
     t = 0.0
-    signals(0.0, y, mode, ctrl, p, out[0])
+    signals(0.0, y, mode, ctrl, p, out, 0)
     k_out = 1
     while t < duration_s * (1 - 1e-14):
         t_stop = min(duration_s, ctrl[L.C_NEXT])
@@ -56,7 +56,7 @@ def solve_reference(
             raise RuntimeError(f"reference solver failed: {sol.message}")
         t_new = float(sol.t[-1])
         while k_out < n_out and times[k_out] <= t_new * (1 + 1e-13):
-            signals(times[k_out], sol.sol(min(times[k_out], t_new)), mode, ctrl, p, out[k_out])
+            signals(times[k_out], sol.sol(min(times[k_out], t_new)), mode, ctrl, p, out, k_out)
             k_out += 1
         y = sol.y[:, -1].copy()
         t = t_new
