@@ -65,7 +65,7 @@ class SimulationResult:
         return self.signals["time_s"]
 
     @cached_property
-    def metrics(self) -> dict[str, float | None]:
+    def metrics(self) -> dict[str, float | bool | None]:
         """Step metrics of the experiment's tracked signal (see :func:`edmsim.metrics.step_metrics`)."""
         spec = self.experiment
         return step_metrics(

@@ -104,3 +104,5 @@ STATUS_MESSAGES = {
     STATUS_NOT_FINITE: "the state became non-finite: check the parameters for an unstable or ill-posed model",
     STATUS_TOO_MANY_EVENTS: "too many switching events (chattering): check friction and backlash parameters",
 }
+
+SIGNAL_INDEX: dict[str, int] = {name: k for k, (name, _) in enumerate(SIGNALS)}

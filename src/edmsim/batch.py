@@ -1,0 +1,72 @@
+"""Batch runs: many parameter variants of one experiment in one compiled call, parallel
+over the cores.
+
+Each variant goes through the same compiled integrator and metrics function as
+:func:`edmsim.simulate`, so its metrics are bitwise identical to a single run with the same
+parameters; only the metrics are kept, so memory does not grow with the trace length.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from .experiments import EXPERIMENTS, Model
+from .metrics import N_METRICS, metric_names
+from .params import ParameterError, SystemParams
+from .solver import layout as L
+from .solver.batch import integrate_batch
+from .solver.driver import initial_state, pack
+
+__all__ = ["simulate_batch", "STATS_COLUMNS"]
+
+STATS_COLUMNS = ("steps", "rejected_steps", "rhs_evaluations", "events")
+
+
+def simulate_batch(
+    variants: Sequence[SystemParams], experiment: str = "servo", model: Model = "nonlinear"
+) -> pd.DataFrame:
+    """Run every variant; one row per variant, in order: metrics, solver statistics and
+    ``status`` ("success" or the solver's message). All variants share one solver setting."""
+    if experiment not in EXPERIMENTS:
+        raise ParameterError(f"experiment = {experiment!r} is unknown: choose one of {', '.join(map(repr, EXPERIMENTS))}.")
+    spec = EXPERIMENTS[experiment]
+    runs = [v.model(model) for v in variants]
+    if not runs:
+        raise ParameterError("variants = [] is not allowed: give at least one parameter set.")
+    solver = runs[0].solver
+    if any(r.solver != solver for r in runs):
+        raise ParameterError("solver settings differ between variants: a batch shares one [solver] block.")
+    p = np.stack([pack(r, experiment) for r in runs])
+    x0 = np.stack([initial_state(row) for row in p])
+    n = len(runs)
+    metrics = np.empty((n, N_METRICS))
+    stats = np.zeros((n, L.N_STATS), dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    integrate_batch(
+        p,
+        x0,
+        np.array([spec.duration_s(r) for r in runs]),
+        solver.output_interval_s,
+        solver.rtol,
+        solver.atol * np.asarray(L.STATE_SCALES),
+        solver.max_step_s,
+        int(solver.max_steps),
+        L.SIGNAL_INDEX[spec.tracked],
+        L.SIGNAL_INDEX[spec.velocity],
+        np.array([spec.initial(r) for r in runs]),
+        np.array([spec.reference(r) for r in runs]),
+        0.02,
+        0.25,
+        metrics,
+        stats,
+        status,
+    )
+    table = pd.DataFrame(metrics, columns=list(metric_names(spec.tracked_unit, spec.velocity_unit)))
+    table["limit_cycle"] = pd.array(np.where(status == L.STATUS_OK, metrics[:, -1] > 0.5, None), dtype="boolean")
+    for k, name in enumerate(STATS_COLUMNS):
+        table[name] = stats[:, k]
+    table["status"] = [L.STATUS_MESSAGES[int(s)] for s in status]
+    return table
