@@ -1,0 +1,240 @@
+"""The ``edmsim`` command line: ``params``, ``simulate`` and ``reproduce``.
+
+Every bad input (unknown preset, bad config file, unknown experiment or model) ends in one
+sentence on stderr, ``Error: ...``, and a non-zero exit status, never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import click
+
+from .config import load_config, to_toml
+from .experiments import EXPERIMENTS, Model
+from .experiments import simulate as run_experiment
+from .params import ParameterError, SystemParams
+from .plotting import display_unit, plot_signal, save_figure
+from .presets import PRESETS, get_preset
+from .report import MODELS, build_report, findings, format_metric, metric_display
+from .result import SimulationError, SimulationResult, write_atomic
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+
+__all__ = ["main"]
+
+
+@dataclass(frozen=True)
+class _Figure:
+    """One of the paper's figures: which signal of which experiment, titled how."""
+
+    filename: str
+    experiment: str
+    signal: str
+    label: str
+    title: Callable[[SystemParams], str]
+    reference: bool = False
+
+
+_FIGURES = (
+    _Figure(
+        "fig09_open_loop_speed.png", "open-loop", "motor_speed_rad_s", "motor speed",
+        lambda p: f"Fig. 9: open-loop motor speed after a {p.experiment.open_loop_voltage_v:g} V step",
+    ),
+    _Figure(
+        "fig10_servo_velocity.png", "servo", "electrode_velocity_m_s", "electrode velocity",
+        lambda p: "Fig. 10: PID servo, electrode velocity (negative = towards the workpiece)",
+    ),
+    _Figure(
+        "fig11_servo_position.png", "servo", "electrode_position_m", "electrode position",
+        lambda p: f"Fig. 11: PID servo, electrode position to the {p.experiment.servo_target_position_m * 1e6:.4g} µm target",
+        reference=True,
+    ),
+    _Figure(
+        "fig12_edm_electrode_position.png", "edm", "gap_m", "gap electrode − workpiece",
+        lambda p: f"Fig. 12: complete EDM system, gap from {p.experiment.initial_electrode_position_m * 1e6:.4g} µm "
+        f"to the {EXPERIMENTS['edm'].reference(p) * 1e6:.4g} µm reference gap",
+        reference=True,
+    ),
+)
+
+
+_ZOOM_FROM = 0.4
+"""The zoom panel shows the run from this fraction of its duration on."""
+
+
+class _Group(click.Group):
+    """Turns every error into one sentence on stderr at the boundary (no usage block, no traceback)."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except click.UsageError as err:
+            err.ctx = None  # print only "Error: ...", keep the usage exit status 2
+            raise
+        except (ParameterError, SimulationError) as err:
+            raise click.ClickException(str(err)) from None
+        except OSError as err:
+            raise click.ClickException(f"cannot write {err.filename or 'the output'}: {err.strerror}.") from None
+
+
+def _source_options(command: Callable[..., Any]) -> Callable[..., Any]:
+    """``--config FILE`` or ``--preset NAME`` (default: the lee2016 preset)."""
+    command = click.option(
+        "--preset", type=click.Choice(sorted(PRESETS)), help="Parameter preset to use  [default: lee2016]."
+    )(command)
+    return click.option(
+        "--config", type=click.Path(dir_okay=False, path_type=Path),
+        help="TOML parameter file (see `edmsim params`); it names its own base preset.",
+    )(command)
+
+
+def _out_option(command: Callable[..., Any]) -> Callable[..., Any]:
+    return click.option(
+        "--out", type=click.Path(file_okay=False, path_type=Path), default=Path("results"), show_default=True,
+        help="Output directory.",
+    )(command)
+
+
+def _load(config: Path | None, preset: str | None) -> tuple[SystemParams, str]:
+    """The parameters and a phrase saying where they came from."""
+    if config is not None and preset is not None:
+        raise click.UsageError("--config and --preset exclude each other: the config file names its own preset.")
+    if config is not None:
+        return load_config(config), f"the config file `{config}`"
+    name = preset or "lee2016"
+    return get_preset(name), f"the `{name}` preset"
+
+
+def _json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by ``None`` (JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    text = json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n"
+    write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def _read_metrics(path: Path) -> dict[str, Any]:
+    """An existing metrics.json (experiment -> model -> metrics), or an empty one."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def _write_text(path: Path, text: str) -> None:
+    write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def _summary(result: SimulationResult) -> str:
+    """Metrics of one run, one per line, in display units."""
+    lines = [f"{result.experiment.name}, {result.model} model ({result.experiment.title}):"]
+    for name, value in result.metrics.items():
+        label, _, _ = metric_display(name)
+        lines.append(f"  {label:<22} {format_metric(name, value)}")
+    return "\n".join(lines)
+
+
+def _plot_figure(fig: _Figure, by_model: dict[str, SimulationResult], system: SystemParams) -> Axes:
+    """One paper figure; with a reference, a second panel zooms on the approach to it."""
+    from matplotlib.figure import Figure
+
+    runs = list(by_model.values())
+    if not fig.reference:
+        ax = plot_signal(runs, fig.signal, label=fig.label)
+        ax.set_title(fig.title(system))
+        return ax
+    reference = EXPERIMENTS[fig.experiment].reference(system)
+    figure = Figure(figsize=(11.0, 4.4), layout="constrained")
+    ax, zoom = figure.subplots(1, 2, width_ratios=(3, 2))
+    plot_signal(runs, fig.signal, ax, reference=reference, label=fig.label)
+    plot_signal(runs, fig.signal, zoom, reference=reference, label=fig.label)
+    end_s = runs[0].time_s[-1]
+    tail = [r[fig.signal][r.time_s >= _ZOOM_FROM * end_s] for r in runs]
+    low, high = min(min(t.min() for t in tail), reference), max(max(t.max() for t in tail), reference)
+    scale, _ = display_unit(fig.signal)
+    pad = 0.15 * (high - low)
+    zoom.set_xlim(_ZOOM_FROM * end_s * 1e3, end_s * 1e3)
+    zoom.set_ylim((low - pad) * scale, (high + pad) * scale)
+    zoom.get_legend().remove()
+    zoom.set_title(f"zoom: last {100 * (1 - _ZOOM_FROM):.0f} % of the run", fontsize="medium")
+    figure.suptitle(fig.title(system))
+    return ax
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="edmsim")
+def main() -> None:
+    """EDM servo gap control simulator after Lee et al. 2016."""
+
+
+@main.command()
+@click.option("--preset", type=click.Choice(sorted(PRESETS)), default="lee2016", show_default=True, help="Parameter preset.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the TOML to this file instead of stdout.")
+def params(preset: str, out: Path | None) -> None:
+    """Print the full parameter set as TOML, a starting point for --config."""
+    text = to_toml(get_preset(preset), preset=preset)
+    if out is None:
+        click.echo(text, nl=False)
+    else:
+        _write_text(out, text)
+        click.echo(f"Wrote {out}.")
+
+
+@main.command()
+@_source_options
+@click.option("--experiment", type=click.Choice(list(EXPERIMENTS)), default="edm", show_default=True, help="Experiment.")
+@click.option("--model", type=click.Choice(MODELS), default="nonlinear", show_default=True, help="Servo model.")
+@_out_option
+def simulate(config: Path | None, preset: str | None, experiment: str, model: Model, out: Path) -> None:
+    """Run one experiment on one model: trace CSV, metrics.json (merged) and a PNG in --out."""
+    system, _ = _load(config, preset)
+    result = run_experiment(system, experiment, model)
+    stem = f"{experiment}_{model}"
+    trace = result.to_csv(out / "traces" / f"{stem}.csv")
+    metrics_path = out / "metrics.json"
+    doc = _read_metrics(metrics_path)
+    by_model = doc.get(experiment)
+    doc[experiment] = {**(by_model if isinstance(by_model, dict) else {}), model: result.metrics}
+    _write_json(metrics_path, doc)
+    figure = save_figure(result.plot(), out / f"{stem}.png")
+    click.echo(_summary(result))
+    click.echo(f"Wrote {trace}, {metrics_path} and {figure}.")
+
+
+@main.command()
+@_source_options
+@_out_option
+def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
+    """Run every experiment on both models: the paper's figures, traces, metrics.json and report.md."""
+    system, source = _load(config, preset)
+    results: dict[str, dict[str, SimulationResult]] = {}
+    for experiment in EXPERIMENTS:
+        results[experiment] = {}
+        for model in MODELS:
+            click.echo(f"Running {experiment} ({model}) ...")
+            result = run_experiment(system, experiment, model)
+            result.to_csv(out / "traces" / f"{experiment}_{model}.csv")
+            results[experiment][model] = result
+    captions = {}
+    for fig in _FIGURES:
+        save_figure(_plot_figure(fig, results[fig.experiment], system), out / fig.filename)
+        captions[fig.title(system)] = fig.filename
+    _write_json(out / "metrics.json", {e: {m: r.metrics for m, r in by.items()} for e, by in results.items()})
+    _write_text(out / "report.md", build_report(results, source, captions))
+    for finding in findings(results):
+        click.echo(f"{finding.verdict:<15} {finding.claim}")
+    click.echo(f"Wrote {len(_FIGURES)} figures, {sum(map(len, results.values()))} traces, metrics.json and report.md to {out}.")

@@ -1,0 +1,232 @@
+"""The ``edmsim`` command line: parameter round trip, one run, the full reproduction, and
+one-sentence errors for bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner, Result
+
+import edmsim
+from edmsim.cli import main
+from edmsim.report import findings, metric_display
+
+MOTION_COLUMNS = [
+    "time_s",
+    "voltage_cmd_v",
+    "current_a",
+    "motor_speed_rad_s",
+    "motor_angle_rad",
+    "electrode_position_m",
+    "electrode_velocity_m_s",
+]
+PROCESS_COLUMNS = ["workpiece_position_m", "gap_m", "ignition_delay_s", "gap_voltage_v"]
+FIGURES = [
+    "fig09_open_loop_speed.png",
+    "fig10_servo_velocity.png",
+    "fig11_servo_position.png",
+    "fig12_edm_electrode_position.png",
+]
+
+
+def invoke(*args: str) -> Result:
+    return CliRunner().invoke(main, list(args))
+
+
+def assert_one_sentence_error(result: Result, *words: str) -> None:
+    """Non-zero exit, one ``Error: ...`` line on stderr naming ``words``, no traceback."""
+    assert result.exit_code != 0
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: ")
+    assert "Traceback" not in result.output
+    for word in words:
+        assert word in lines[0]
+
+
+@pytest.fixture(scope="module")
+def config_text() -> str:
+    result = invoke("params", "--preset", "lee2016")
+    assert result.exit_code == 0, result.output
+    return result.stdout
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("reproduce")
+    result = invoke("reproduce", "--out", str(out))
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_params_toml_round_trips_to_the_same_parameters(config_text: str) -> None:
+    params = edmsim.parse_config(tomllib.loads(config_text))
+    assert params == edmsim.lee2016()
+    assert params.to_dict() == edmsim.lee2016().to_dict()
+
+
+def test_params_out_writes_the_same_toml(tmp_path: Path, config_text: str) -> None:
+    path = tmp_path / "lee2016.toml"
+    assert invoke("params", "--out", str(path)).exit_code == 0
+    assert path.read_text(encoding="utf-8") == config_text
+
+
+@pytest.mark.parametrize("experiment", ["servo", "edm"])
+def test_simulate_edited_config_writes_csv_metrics_and_png(tmp_path: Path, config_text: str, experiment: str) -> None:
+    doc = tomllib.loads(config_text)
+    doc["controller"]["kp_v_per_m"] = 1.5e5
+    path = tmp_path / "edited.toml"
+    path.write_text(config_text.replace("kp_v_per_m = 200000.0", "kp_v_per_m = 150000.0"), encoding="utf-8")
+    assert edmsim.load_config(path) == edmsim.parse_config(doc)  # the edit took effect
+
+    out = tmp_path / "run"
+    result = invoke("simulate", "--config", str(path), "--experiment", experiment, "--model", "linear", "--out", str(out))
+    assert result.exit_code == 0, result.output
+    frame = pd.read_csv(out / "traces" / f"{experiment}_linear.csv")
+    required = MOTION_COLUMNS + (PROCESS_COLUMNS if experiment == "edm" else [])
+    assert set(required) <= set(frame.columns)
+    assert frame["time_s"].is_monotonic_increasing and frame.notna().all().all()
+    metrics = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    assert "settling_time_s" in metrics[experiment]["linear"]
+    assert (out / f"{experiment}_linear.png").stat().st_size > 0
+    assert "settling time" in result.stdout and " ms" in result.stdout
+
+
+def test_simulate_twice_keeps_both_models_in_metrics_json(tmp_path: Path) -> None:
+    for model in ("linear", "nonlinear"):
+        result = invoke("simulate", "--experiment", "open-loop", "--model", model, "--out", str(tmp_path))
+        assert result.exit_code == 0, result.output
+    metrics = json.loads((tmp_path / "metrics.json").read_text(encoding="utf-8"))
+    assert set(metrics["open-loop"]) == {"linear", "nonlinear"}
+
+
+@pytest.mark.parametrize(
+    ("edit", "words"),
+    [
+        (("[motor]", "[motor]\nwinding_colour = 3.0"), ["motor.winding_colour"]),
+        (("armature_resistance_ohm = 4.0", "armature_resistance_ohm = nan"), ["motor.armature_resistance_ohm", "nan"]),
+        (("armature_resistance_ohm = 4.0", 'armature_resistance_ohm = "four"'), ["motor.armature_resistance_ohm", "type"]),
+        (("armature_resistance_ohm = 4.0", "armature_resistance_ohm = -4.0"), ["motor.armature_resistance_ohm", "> 0"]),
+    ],
+    ids=["unknown-key", "nan", "string-for-number", "out-of-range"],
+)
+def test_bad_config_is_one_sentence_naming_the_field(
+    tmp_path: Path, config_text: str, edit: tuple[str, str], words: list[str]
+) -> None:
+    assert edit[0] in config_text
+    path = tmp_path / "bad.toml"
+    path.write_text(config_text.replace(edit[0], edit[1], 1), encoding="utf-8")
+    result = invoke("simulate", "--config", str(path), "--out", str(tmp_path / "out"))
+    assert_one_sentence_error(result, *words)
+    assert not (tmp_path / "out").exists()
+
+
+def test_solver_failure_is_one_sentence_with_the_fix(tmp_path: Path) -> None:
+    path = tmp_path / "few_steps.toml"
+    path.write_text("[solver]\nmax_steps = 10\n", encoding="utf-8")
+    result = invoke("simulate", "--config", str(path), "--out", str(tmp_path / "out"))
+    assert_one_sentence_error(result, "solver", "max_steps")
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["params", "--preset", "lee2017"], ["lee2017"]),
+        (["simulate", "--experiment", "wire-edm"], ["wire-edm"]),
+        (["simulate", "--model", "quadratic"], ["quadratic"]),
+        (["simulate", "--config", "no/such/file.toml"], ["no/such/file.toml"]),
+        (["reproduce", "--config", "x.toml", "--preset", "lee2016"], ["--config", "--preset"]),
+    ],
+    ids=["preset", "experiment", "model", "missing-config", "config-and-preset"],
+)
+def test_bad_option_is_one_sentence(args: list[str], words: list[str]) -> None:
+    assert_one_sentence_error(invoke(*args), *words)
+
+
+def test_entry_point_prints_no_traceback(tmp_path: Path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text("[motor]\narmature_resistance_ohm = nan\n", encoding="utf-8")
+    code = "from edmsim.cli import main; main()"
+    proc = subprocess.run(
+        [sys.executable, "-c", code, "simulate", "--config", str(path)], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert proc.returncode != 0
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
+    assert proc.stderr.startswith("Error: ") and "motor.armature_resistance_ohm" in proc.stderr
+
+
+def test_reproduce_writes_every_listed_file(reproduced: Path) -> None:
+    expected = {*FIGURES, "metrics.json", "report.md", "traces"}
+    assert expected <= {p.name for p in reproduced.iterdir()}
+    traces = {f"{e}_{m}.csv" for e in edmsim.EXPERIMENTS for m in ("linear", "nonlinear")}
+    assert {p.name for p in (reproduced / "traces").iterdir()} == traces
+    assert not list(reproduced.rglob("*.tmp"))
+    for name in FIGURES:
+        assert (reproduced / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_reproduce_metrics_json_is_experiment_model_metric(reproduced: Path) -> None:
+    text = (reproduced / "metrics.json").read_text(encoding="utf-8")
+    metrics = json.loads(text, parse_constant=lambda c: pytest.fail(f"invalid JSON constant {c}"))
+    assert set(metrics) == set(edmsim.EXPERIMENTS)
+    for experiment, by_model in metrics.items():
+        assert set(by_model) == {"linear", "nonlinear"}
+        for values in by_model.values():
+            assert {"settling_time_s", "overshoot_pct", "time_to_reference_s"} <= set(values)
+            assert all(v is None or isinstance(v, (float, bool)) for v in values.values())
+    for experiment in ("servo", "edm"):
+        assert "steady_state_error_m" in metrics[experiment]["nonlinear"]
+
+
+def test_report_judges_every_finding_from_the_metrics(reproduced: Path) -> None:
+    report = (reproduced / "report.md").read_text(encoding="utf-8")
+    assert "26 m/s" in report and "ms" in report
+    findings = report.split("## Findings", 1)[1].split("## Solver statistics", 1)[0]
+    rows = [line for line in findings.splitlines() if line.startswith("| ") and "verdict" not in line]
+    assert len(rows) == 9
+    for row in rows:
+        assert any(f"**{v}**" in row for v in ("reproduced", "partly", "not reproduced"))
+        assert "ratio" in row
+    assert "9x slower" in findings and "time to reference" in findings and "settling time" in findings
+    assert "## Solver statistics" in report and "events" in report
+
+
+@pytest.mark.parametrize(
+    ("name", "unit"),
+    [
+        ("settling_time_s", "ms"),
+        ("overshoot_pct", "%"),
+        ("steady_state_error_m", "µm"),
+        ("peak_velocity_m_s", "mm/s"),
+        ("peak_velocity_rad_s", "rad/s"),
+        ("iae_m_s", "µm·ms"),
+        ("itae_m_s2", "µm·ms²"),
+        ("iae_rad_s_s", "rad/s·ms"),
+        ("tail_peak_to_peak_m", "µm"),
+    ],
+)
+def test_report_shows_metrics_in_display_units(name: str, unit: str) -> None:
+    assert metric_display(name)[2] == unit
+
+
+def test_findings_follow_the_metrics_not_the_paper() -> None:
+    """With every nonlinearity off in both models, no linear/nonlinear difference is claimed."""
+    params = edmsim.lee2016().linear()
+    results = {e: {m: edmsim.simulate(params, e, m) for m in ("linear", "nonlinear")} for e in edmsim.EXPERIMENTS}
+    verdicts = {f.claim.split(":", 1)[1].strip(): f.verdict for f in findings(results)}
+    comparative = [
+        "the nonlinear motor reaches a lower maximum speed.",
+        "the nonlinear motor settles a little later.",
+        "the nonlinear system is about 9x slower to reach the reference gap.",
+        "the nonlinear run has a lower overshoot.",
+        "the nonlinear run has a larger steady-state error.",
+    ]
+    for claim in comparative:
+        assert verdicts[claim] == "not reproduced", claim
