@@ -88,7 +88,7 @@ EXPERIMENTS: dict[str, Experiment] = {
     ),
     "edm": Experiment(
         name="edm",
-        title="Complete EDM system, gap from 280 um to the reference gap",
+        title="Complete EDM system, gap from 280 µm to the reference gap",
         figure="Fig. 12",
         duration_s=lambda p: p.experiment.edm_duration_s,
         tracked="gap_m",

@@ -20,13 +20,14 @@ from ._jit import jit
 
 __all__ = ["METRIC_NAMES", "N_METRICS", "metric_names", "metrics_dict", "step_metrics", "step_metrics_kernel"]
 
-(M_RISE, M_SETTLE, M_OVERSHOOT, M_SSE, M_PEAK, M_IAE, M_ITAE, M_TREF, M_TAIL, M_LIMIT, N_METRICS) = range(11)
+(M_RISE, M_SETTLE, M_OVERSHOOT, M_PAST, M_SSE, M_PEAK, M_IAE, M_ITAE, M_TREF, M_TAIL, M_LIMIT, N_METRICS) = range(12)
 
 # names with the unit of the tracked signal ("{u}") or of its velocity ("{v}") to fill in
 METRIC_NAMES = (
     "rise_time_s",
     "settling_time_s",
     "overshoot_pct",
+    "past_reference_{u}",
     "steady_state_error_{u}",
     "peak_velocity_{v}",
     "iae_{u}_s",
@@ -65,6 +66,8 @@ def step_metrics_kernel(time_s, signal, velocity, initial, reference, band, tail
         out[M_RISE] = math.nan
     settle = 0.0
     peak_progress = 0.0
+    past = 0.0
+    direction = 1.0 if reference >= initial else -1.0
     peak_v = 0.0
     iae = 0.0
     itae = 0.0
@@ -73,6 +76,7 @@ def step_metrics_kernel(time_s, signal, velocity, initial, reference, band, tail
             settle = time_s[min(k + 1, n - 1)]
         if travel != 0.0:
             peak_progress = max(peak_progress, (signal[k] - initial) / travel)
+        past = max(past, direction * (signal[k] - reference))
         peak_v = max(peak_v, abs(velocity[k]))
         if k > 0:  # trapezoidal rule
             dt = time_s[k] - time_s[k - 1]
@@ -82,6 +86,7 @@ def step_metrics_kernel(time_s, signal, velocity, initial, reference, band, tail
             itae += 0.5 * dt * (time_s[k - 1] * e0 + time_s[k] * e1)
     out[M_SETTLE] = settle
     out[M_OVERSHOOT] = max(0.0, peak_progress - 1.0) * 100.0
+    out[M_PAST] = past
     out[M_SSE] = final - reference
     out[M_PEAK] = peak_v
     out[M_IAE] = iae
@@ -100,10 +105,10 @@ def step_metrics_kernel(time_s, signal, velocity, initial, reference, band, tail
         if k > 0 and time_s[k - 1] >= t_tail:
             step = signal[k] - signal[k - 1]
             if step != 0.0:
-                direction = 1.0 if step > 0.0 else -1.0
-                if last_dir != 0.0 and direction != last_dir:
+                step_dir = 1.0 if step > 0.0 else -1.0
+                if last_dir != 0.0 and step_dir != last_dir:
                     reversals += 1
-                last_dir = direction
+                last_dir = step_dir
     out[M_TAIL] = hi - lo
     out[M_LIMIT] = 1.0 if (hi - lo > band * abs(travel) and reversals >= 2) else 0.0
 
@@ -138,8 +143,9 @@ def step_metrics(
 ) -> dict[str, float | bool | None]:
     """Metrics of a step response ``signal(time_s)`` from ``initial`` towards ``reference``.
 
-    Keys carry units: ``rise_time_s``, ``settling_time_s``, ``overshoot_pct``,
-    ``steady_state_error_<unit>`` (final minus reference), ``peak_velocity_<velocity_unit>``,
+    Keys carry units: ``rise_time_s``, ``settling_time_s``, ``overshoot_pct`` (past the
+    final value, % of the travel), ``past_reference_<unit>`` (furthest excursion beyond the
+    reference, 0 if it never gets there), ``steady_state_error_<unit>`` (final minus reference), ``peak_velocity_<velocity_unit>``,
     ``iae_<unit>_s``, ``itae_<unit>_s2``, ``time_to_reference_s`` (first time the
     reference is reached; ``None`` if never), ``tail_peak_to_peak_<unit>`` over the last
     ``tail`` of the run, and ``limit_cycle``: the tail still swings by more than the

@@ -28,6 +28,10 @@ class SimulationError(RuntimeError):
     """The solver could not finish a run; the message says what to change."""
 
 
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
 def write_atomic(path: Path, write: Any) -> None:
     """Write a file through a temporary file in the same folder, then rename it into place,
     so that an interrupted run never leaves a half-written result. ``write(tmp_path)``."""
@@ -35,6 +39,7 @@ def write_atomic(path: Path, write: Any) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual mode of a new file
         write(Path(tmp))
         os.replace(tmp, path)
     except BaseException:

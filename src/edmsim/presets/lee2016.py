@@ -37,9 +37,13 @@ Drivetrain (section 2.2.2, Fig. 6a)
     (0.5 rho pi r^4 L). Screw viscous friction 1e-4 N m s/rad: chosen (bearings and nut).
     Ram mass 5 kg: chosen, a small die-sinking quill with electrode holder.
 Controller (eq. 4)
-    Gains tuned on the *linear* servo model, as the paper did: see ``tuning`` in the
-    experiments module and the report. Kp = 2e5 V/m, Ki = 2e5 V/(m s), Kd = 4e3 V s/m,
-    derivative filter 0.5 ms: chosen there.
+    Gains tuned on the *linear* model, as the paper did (chosen by a grid search over the
+    linear servo and EDM runs): Kp = 2e5 V/m and Kd = 4e3 V s/m give a 2 % settling time of
+    about 80 ms (servo) and 35 ms (EDM) with under 1 % overshoot; Ki = 2e4 V/(m s) removes
+    the remaining error slowly; a larger Ki winds up during the 260 um approach and drives
+    the electrode into the workpiece. The EDM approach speed is limited by the gap voltage
+    saturating at V_max beyond about 35 um: the electrode must be slow enough to stop in the
+    last 15 um. Derivative filter 0.5 ms: chosen.
 EDM process (eqs. 5-7)
     eq. (6): 1.04e25, 6.57 with delta in m and t_d in s: paper. Reference ignition delay
     2 us (21.13 um): paper. Open-circuit 120 V, arc 25 V, 10 A, t_on = t_off = 10 us: EDM
@@ -56,7 +60,8 @@ Solver
     than 1e-6 on the closed-loop runs and is ten times more accurate (benchmarks/).
 Experiments (section 3)
     start at 280 um: paper. Servo target 21.13 um: paper (the reference gap). Open-loop
-    step 12 V: chosen, half the supply. Durations: chosen, long enough to settle.
+    step 12 V: chosen, half the supply. Durations 0.1 s (open loop) and 0.5 s: chosen, long
+    enough to settle. Output every 20 us: chosen, fine enough for every metric.
 """
 
 from __future__ import annotations
@@ -128,7 +133,7 @@ def lee2016() -> SystemParams:
         ),
         controller=PIDParams(
             kp_v_per_m=2.0e5,
-            ki_v_per_m_s=2.0e5,
+            ki_v_per_m_s=2.0e4,
             kd_v_s_per_m=4.0e3,
             derivative_filter_time_s=5.0e-4,
             sample_period_s=0.0,
@@ -153,10 +158,10 @@ def lee2016() -> SystemParams:
         experiment=ExperimentParams(
             open_loop_voltage_v=12.0,
             open_loop_duration_s=0.1,
-            servo_duration_s=0.2,
-            edm_duration_s=0.2,
+            servo_duration_s=0.5,
+            edm_duration_s=0.5,
             initial_electrode_position_m=280e-6,
             servo_target_position_m=21.13e-6,
         ),
-        solver=SolverParams(rtol=1e-7, atol=1e-9, max_step_s=2e-4, output_interval_s=1e-5, max_steps=2_000_000),
+        solver=SolverParams(rtol=1e-7, atol=1e-9, max_step_s=2e-4, output_interval_s=2e-5, max_steps=2_000_000),
     )
