@@ -1,0 +1,760 @@
+"""Parameter sweeps: a TOML spec, variants built lazily per chunk, resumable output, run
+locally or on a Dask cluster.
+
+A sweep is a :class:`SweepSpec`: one experiment and model, a base parameter set, and the
+swept parameters, either a full grid (:class:`GridAxis`) or samples of distributions
+(:class:`Uniform`, :class:`Normal`; plain random or Latin hypercube). Variant ``i`` belongs
+to chunk ``i // chunk_size``; :meth:`SweepSpec.chunk_values` builds one chunk's parameter
+values from the spec and the chunk index alone, so nothing holds every variant at once,
+and a rerun gives the same variants to the bit.
+
+:func:`run_sweep` writes, in the output directory:
+
+* ``chunks/chunk_000123.parquet``: one per chunk, written atomically as it finishes;
+* ``manifest.json``: the spec hash, ``n_variants``, ``chunk_size`` and the finished chunks;
+* ``spec.toml``: a copy of the spec;
+* at the end ``metrics.parquet`` (every chunk, streamed), ``metrics.nc`` (grid: one
+  dimension per swept parameter; random/lhs: a ``variant`` dimension) and a figure.
+
+A run that is killed and started again skips every chunk file that exists. With a
+``scheduler`` address each chunk is one Dask task; only this process writes files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import sys
+import tomllib
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+from pathlib import Path
+from typing import Any, Literal, get_args
+
+import numpy as np
+import pandas as pd
+
+from .batch import STATS_COLUMNS, simulate_batch
+from .config import load_config
+from .experiments import EXPERIMENTS, Model
+from .metrics import metric_names
+from .params import BLOCKS, ParameterError, SystemParams
+from .presets import get_preset
+from .result import write_atomic
+
+__all__ = [
+    "GridAxis",
+    "Normal",
+    "SweepSpec",
+    "Uniform",
+    "chunk_path",
+    "load_sweep_spec",
+    "parse_sweep_spec",
+    "run_chunk",
+    "run_sweep",
+]
+
+Method = Literal["grid", "random", "lhs"]
+METHODS: tuple[str, ...] = get_args(Method)
+_MODELS = ("linear", "nonlinear")
+_FORMAT = "edmsim-sweep/1"
+_ROW_GROUP_ROWS = 1 << 16
+"""``metrics.parquet`` gathers chunks into row groups of at least this many rows."""
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ParameterError(f"{name} = {value!r} is not allowed: it must be a finite number.")
+    return float(value)
+
+
+def _integer(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ParameterError(f"{name} = {value!r} is not allowed: it must be an integer >= {minimum}.")
+    return value
+
+
+@dataclass(frozen=True)
+class GridAxis:
+    """A grid axis: the parameter at ``path`` takes each of ``values`` in turn."""
+
+    path: str
+    values: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        values = tuple(_number(f"parameters.{self.path}.values", v) for v in self.values)
+        if not values:
+            raise ParameterError(f"parameters.{self.path}.values = [] is not allowed: give at least one value.")
+        if len(set(values)) != len(values):
+            raise ParameterError(
+                f"parameters.{self.path}.values = {list(values)!r} is not allowed: the values must differ."
+            )
+        object.__setattr__(self, "values", values)
+
+    def checked_values(self) -> tuple[float, ...]:
+        """The values to check against the base parameters."""
+        return self.values
+
+
+@dataclass(frozen=True)
+class Uniform:
+    """Uniform on ``[low, high)``; with ``log``, uniform in ``log(value)`` (log-uniform)."""
+
+    path: str
+    low: float
+    high: float
+    log: bool = False
+
+    def __post_init__(self) -> None:
+        low = _number(f"parameters.{self.path}.low", self.low)
+        high = _number(f"parameters.{self.path}.high", self.high)
+        if not low < high:
+            raise ParameterError(f"parameters.{self.path}.high = {high!r} is not allowed: it must be > low ({low!r}).")
+        if self.log and low <= 0:
+            raise ParameterError(f"parameters.{self.path}.low = {low!r} is not allowed: scale = 'log' needs low > 0.")
+        object.__setattr__(self, "low", low)
+        object.__setattr__(self, "high", high)
+
+    def checked_values(self) -> tuple[float, ...]:
+        """The values to check against the base parameters (both ends)."""
+        return self.low, self.high
+
+    def from_unit(self, u: np.ndarray) -> np.ndarray:
+        """Map samples ``u`` in ``[0, 1)`` onto the distribution (inverse CDF)."""
+        if self.log:
+            return np.exp(np.log(self.low) + u * (np.log(self.high) - np.log(self.low)))
+        return self.low + u * (self.high - self.low)
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` independent samples."""
+        return self.from_unit(rng.random(n))
+
+
+@dataclass(frozen=True)
+class Normal:
+    """Normal with ``mean`` and standard deviation ``std`` (random method only). A sample
+    outside the parameter's allowed range gives a variant with an ``invalid parameters``
+    status, not a clipped value."""
+
+    path: str
+    mean: float
+    std: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mean", _number(f"parameters.{self.path}.mean", self.mean))
+        std = _number(f"parameters.{self.path}.std", self.std)
+        if std <= 0:
+            raise ParameterError(
+                f"parameters.{self.path}.std = {std!r} is not allowed: it must be > 0 (fix a value in [base] instead)."
+            )
+        object.__setattr__(self, "std", std)
+
+    def checked_values(self) -> tuple[float, ...]:
+        """The values to check against the base parameters (the mean)."""
+        return (self.mean,)
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` independent samples."""
+        return rng.normal(self.mean, self.std, n)
+
+
+Parameter = GridAxis | Uniform | Normal
+
+
+def _check_path(path: str) -> None:
+    """A swept path must name a numeric field outside ``[solver]``."""
+    section, _, key = path.partition(".")
+    fields = {f.name: f for f in dataclasses.fields(BLOCKS[section])} if section in BLOCKS else {}  # type: ignore[arg-type]
+    if key not in fields:
+        raise ParameterError(
+            f"parameters.{path} is unknown: use 'section.field' with a field of edmsim.params, "
+            "e.g. 'controller.kp_v_per_m'."
+        )
+    if section == "solver":
+        raise ParameterError(
+            f"parameters.{path} cannot be swept: every variant of a batch shares one [solver] block; set it in [base]."
+        )
+    if fields[key].type != "float":
+        raise ParameterError(
+            f"parameters.{path} cannot be swept: it is a switch or a choice, not a number; set it in [base]."
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepSpec:
+    """What a sweep runs: ``experiment`` on ``model`` with ``base`` and the swept ``parameters``.
+
+    ``method = "grid"`` takes every combination of :class:`GridAxis` values (the first
+    parameter varies slowest); ``"random"`` draws ``samples`` variants of :class:`Uniform`
+    and :class:`Normal` distributions, chunk ``k`` with the generator
+    ``default_rng(SeedSequence(seed, spawn_key=(k,)))``; ``"lhs"`` takes ``samples``
+    points of one Latin hypercube over :class:`Uniform` distributions. Variants are run in
+    chunks of ``chunk_size``; ``plot_metric`` is the metric of the sweep's figure.
+    """
+
+    experiment: str
+    model: Model
+    base: SystemParams
+    method: Method
+    parameters: tuple[Parameter, ...]
+    samples: int | None = None
+    seed: int | None = None
+    chunk_size: int = 500
+    plot_metric: str = "settling_time_s"
+
+    def __post_init__(self) -> None:
+        if self.experiment not in EXPERIMENTS:
+            raise ParameterError(
+                f"sweep.experiment = {self.experiment!r} is unknown: choose one of {', '.join(map(repr, EXPERIMENTS))}."
+            )
+        if self.model not in _MODELS:
+            raise ParameterError(f"sweep.model = {self.model!r} is unknown: choose 'linear' or 'nonlinear'.")
+        if self.method not in METHODS:
+            raise ParameterError(
+                f"sweep.method = {self.method!r} is unknown: choose one of {', '.join(map(repr, METHODS))}."
+            )
+        if not self.parameters:
+            raise ParameterError(
+                "parameters is empty: sweep at least one parameter, "
+                'e.g. "controller.kp_v_per_m" = { values = [1e5, 2e5] }.'
+            )
+        allowed = {"grid": (GridAxis,), "random": (Uniform, Normal), "lhs": (Uniform,)}[self.method]
+        paths = [p.path for p in self.parameters]
+        for p in self.parameters:
+            _check_path(p.path)
+            if paths.count(p.path) > 1:
+                raise ParameterError(f"parameters.{p.path} is given twice: sweep each parameter once.")
+            if not isinstance(p, allowed):
+                raise ParameterError(
+                    f"parameters.{p.path} is a {type(p).__name__} axis, which method = {self.method!r} does not "
+                    f"take: {_FORMS_TEXT[self.method]}."
+                )
+            for value in p.checked_values():
+                self._check_value(p, value)
+        if self.method == "grid":
+            for key in ("samples", "seed"):
+                if getattr(self, key) is not None:
+                    raise ParameterError(
+                        f"sweep.{key} = {getattr(self, key)!r} is not allowed with method = 'grid': "
+                        "the grid sets the variants; remove it."
+                    )
+        else:
+            if self.samples is None:
+                raise ParameterError(
+                    f"sweep.samples is missing: method = {self.method!r} needs the number of variants "
+                    "(an integer >= 1)."
+                )
+            _integer("sweep.samples", self.samples, 1)
+            if self.seed is None:
+                raise ParameterError(
+                    f"sweep.seed is missing: method = {self.method!r} needs an explicit integer seed >= 0, "
+                    "so that a rerun draws the same variants."
+                )
+            _integer("sweep.seed", self.seed, 0)
+        _integer("sweep.chunk_size", self.chunk_size, 1)
+        numeric = [m for m in self.metric_columns if m != "limit_cycle"]
+        if self.plot_metric not in numeric:
+            raise ParameterError(
+                f"sweep.plot_metric = {self.plot_metric!r} is unknown: choose one of {', '.join(numeric)}."
+            )
+
+    def _check_value(self, parameter: Parameter, value: float) -> None:
+        """``value`` must fit the base, or the base with one value of another swept
+        parameter (for cross-field rules such as breakaway >= Coulomb); combinations
+        that still break a rule become variants with an ``invalid parameters`` status."""
+        try:
+            self.base.with_values({parameter.path: value})
+            return
+        except ParameterError as err:
+            error = err
+        for other in self.parameters:
+            for partner in other.checked_values() if other.path != parameter.path else ():
+                try:
+                    self.base.with_values({parameter.path: value, other.path: partner})
+                    return
+                except ParameterError:
+                    pass
+        raise ParameterError(f"parameters.{parameter.path} = {value!r} does not fit the base parameters: {error}")
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The swept parameter paths, in spec order."""
+        return tuple(p.path for p in self.parameters)
+
+    @property
+    def metric_columns(self) -> tuple[str, ...]:
+        """The experiment's metric columns, in the order of :func:`~edmsim.batch.simulate_batch`."""
+        spec = EXPERIMENTS[self.experiment]
+        return metric_names(spec.tracked_unit, spec.velocity_unit)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Grid shape (one entry per parameter); ``(samples,)`` for random and lhs."""
+        if self.method == "grid":
+            return tuple(len(p.values) for p in self.parameters)  # type: ignore[union-attr]
+        return (int(self.samples),)  # type: ignore[arg-type]
+
+    @property
+    def n_variants(self) -> int:
+        return int(np.prod(self.shape, dtype=np.int64))
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n_variants // self.chunk_size)
+
+    def describe(self) -> dict[str, Any]:
+        """Everything that decides the results, as plain JSON data (the hashed content)."""
+        return {
+            "format": _FORMAT,
+            "experiment": self.experiment,
+            "model": self.model,
+            "method": self.method,
+            "samples": self.samples,
+            "seed": self.seed,
+            "chunk_size": self.chunk_size,
+            "parameters": [{"type": type(p).__name__, **dataclasses.asdict(p)} for p in self.parameters],
+            "base": self.base.to_dict(),
+        }
+
+    @cached_property
+    def digest(self) -> str:
+        """SHA-256 of :meth:`describe`: equal digests give equal results."""
+        text = json.dumps(self.describe(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def chunk_range(self, index: int) -> range:
+        """The variant indices of chunk ``index``."""
+        if not 0 <= index < self.n_chunks:
+            raise IndexError(f"chunk {index} is out of range: the sweep has {self.n_chunks} chunks.")
+        start = index * self.chunk_size
+        return range(start, min(start + self.chunk_size, self.n_variants))
+
+    def chunk_values(self, index: int) -> dict[str, np.ndarray]:
+        """Swept parameter values of chunk ``index``, path -> array (one entry per variant)."""
+        rows = self.chunk_range(index)
+        if self.method == "grid":
+            cells = np.unravel_index(np.arange(rows.start, rows.stop, dtype=np.int64), self.shape)
+            return {p.path: np.asarray(p.values)[i] for p, i in zip(self.parameters, cells, strict=True)}  # type: ignore[union-attr]
+        if self.method == "random":
+            rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(index,)))
+            return {p.path: p.sample(rng, len(rows)) for p in self.parameters}  # type: ignore[union-attr]
+        unit = _latin_hypercube(len(self.parameters), int(self.samples), int(self.seed))[rows.start : rows.stop]  # type: ignore[arg-type]
+        return {p.path: p.from_unit(unit[:, j]) for j, p in enumerate(self.parameters)}  # type: ignore[union-attr]
+
+
+@lru_cache(maxsize=2)
+def _latin_hypercube(d: int, n: int, seed: int) -> np.ndarray:
+    """The sweep's one Latin hypercube in ``[0, 1)^d``, made once per process."""
+    from scipy.stats import qmc
+
+    unit = qmc.LatinHypercube(d, rng=seed).random(n)
+    unit.setflags(write=False)
+    return unit
+
+
+# ---------------------------------------------------------------------------- TOML spec
+
+_SWEEP_KEYS = ("experiment", "model", "preset", "config", "method", "samples", "seed", "chunk_size", "plot_metric")
+_FORMS: dict[str, dict[frozenset[str], str]] = {
+    "grid": {
+        frozenset({"values"}): "values",
+        frozenset({"start", "stop", "num"}): "space",
+        frozenset({"start", "stop", "num", "scale"}): "space",
+    },
+    "random": {
+        frozenset({"low", "high"}): "uniform",
+        frozenset({"low", "high", "scale"}): "uniform",
+        frozenset({"mean", "std"}): "normal",
+    },
+    "lhs": {frozenset({"low", "high"}): "uniform", frozenset({"low", "high", "scale"}): "uniform"},
+}
+_FORMS_TEXT = {
+    "grid": "give { values = [...] } or { start = .., stop = .., num = .. } (optionally scale = 'log')",
+    "random": "give { low = .., high = .. } (optionally scale = 'log') or { mean = .., std = .. }",
+    "lhs": "give { low = .., high = .. } (optionally scale = 'log')",
+}
+
+
+def _scale(path: str, entry: dict[str, Any]) -> bool:
+    scale = entry.get("scale", "linear")
+    if scale not in ("linear", "log"):
+        raise ParameterError(f"parameters.{path}.scale = {scale!r} is not allowed: choose 'linear' or 'log'.")
+    return scale == "log"
+
+
+def _parse_parameter(path: str, entry: Any, method: str) -> Parameter:
+    """One ``[parameters]`` entry as a :class:`GridAxis`, :class:`Uniform` or :class:`Normal`."""
+    if not isinstance(entry, dict):
+        raise ParameterError(
+            f"parameters.{path} = {entry!r} has the wrong type: expected a table; {_FORMS_TEXT[method]}."
+        )
+    form = _FORMS[method].get(frozenset(entry))
+    if form is None:
+        raise ParameterError(
+            f"parameters.{path} = {entry!r} is not allowed with method = {method!r}: {_FORMS_TEXT[method]}."
+        )
+    if form == "values":
+        values = entry["values"]
+        if not isinstance(values, list):
+            raise ParameterError(
+                f"parameters.{path}.values = {values!r} has the wrong type: expected a list of numbers."
+            )
+        return GridAxis(path, tuple(values))
+    if form == "space":
+        log = _scale(path, entry)
+        start, stop = (
+            _number(f"parameters.{path}.start", entry["start"]),
+            _number(f"parameters.{path}.stop", entry["stop"]),
+        )
+        num = _integer(f"parameters.{path}.num", entry["num"], 1)
+        if log and (start <= 0 or stop <= 0):
+            raise ParameterError(
+                f"parameters.{path}: start = {start!r}, stop = {stop!r} are not allowed with scale = 'log': "
+                "both must be > 0."
+            )
+        space = np.geomspace if log else np.linspace
+        return GridAxis(path, tuple(float(v) for v in space(start, stop, num)))
+    if form == "uniform":
+        return Uniform(path, entry["low"], entry["high"], log=_scale(path, entry))
+    return Normal(path, entry["mean"], entry["std"])
+
+
+def _base(sweep: dict[str, Any], overrides: Any, root: Path) -> SystemParams:
+    """The base parameter set: the preset or config file, then the ``[base]`` overrides."""
+    if "preset" in sweep and "config" in sweep:
+        raise ParameterError("sweep.preset and sweep.config exclude each other: the config file names its own preset.")
+    if "config" in sweep:
+        if not isinstance(sweep["config"], str):
+            raise ParameterError(
+                f"sweep.config = {sweep['config']!r} has the wrong type: expected a path to a TOML parameter file."
+            )
+        base = load_config(root / sweep["config"])
+    else:
+        preset = sweep.get("preset", "lee2016")
+        if not isinstance(preset, str):
+            raise ParameterError(
+                f"sweep.preset = {preset!r} has the wrong type: expected a preset name such as 'lee2016'."
+            )
+        base = get_preset(preset)
+    if not isinstance(overrides, dict):
+        raise ParameterError(f'base = {overrides!r} has the wrong type: expected a table of "section.field" = value.')
+    try:
+        return base.with_values(overrides)
+    except ParameterError as err:
+        raise ParameterError(f"[base]: {err}") from None
+
+
+def parse_sweep_spec(doc: dict[str, Any], source: str = "sweep spec", root: Path | str = ".") -> SweepSpec:
+    """Build a :class:`SweepSpec` from a parsed TOML document (tables ``[sweep]``,
+    optional ``[base]`` and ``[parameters]``); ``config`` paths are relative to ``root``.
+    Every error is one :class:`ParameterError` sentence that starts with ``source``."""
+    try:
+        for key in doc:
+            if key not in ("sweep", "base", "parameters"):
+                raise ParameterError(
+                    f"unknown key {key!r}: allowed top-level tables are [sweep], [base] and [parameters]."
+                )
+        sweep, parameters = doc.get("sweep", {}), doc.get("parameters")
+        if not isinstance(sweep, dict):
+            raise ParameterError(f"sweep = {sweep!r} has the wrong type: expected a table [sweep].")
+        for key in sweep:
+            if key not in _SWEEP_KEYS:
+                raise ParameterError(
+                    f"unknown key 'sweep.{key}': allowed keys in [sweep] are {', '.join(_SWEEP_KEYS)}."
+                )
+        if not isinstance(parameters, dict):
+            raise ParameterError("[parameters] is missing: name at least one parameter to sweep.")
+        overrides = doc.get("base", {})
+        for path in parameters:
+            if isinstance(overrides, dict) and path in overrides:
+                raise ParameterError(f"{path} is both fixed in [base] and swept in [parameters]: keep one.")
+        method = sweep.get("method", "grid")
+        if method not in METHODS:
+            raise ParameterError(
+                f"sweep.method = {method!r} is unknown: choose one of {', '.join(map(repr, METHODS))}."
+            )
+        return SweepSpec(
+            experiment=sweep.get("experiment", "servo"),
+            model=sweep.get("model", "nonlinear"),
+            base=_base(sweep, overrides, Path(root)),
+            method=method,
+            parameters=tuple(_parse_parameter(path, entry, method) for path, entry in parameters.items()),
+            samples=sweep.get("samples"),
+            seed=sweep.get("seed"),
+            chunk_size=sweep.get("chunk_size", 500),
+            plot_metric=sweep.get("plot_metric", "settling_time_s"),
+        )
+    except ParameterError as err:
+        raise ParameterError(f"{source}: {err}") from None
+
+
+def _read_spec(path: Path) -> tuple[str, SweepSpec]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ParameterError(f"{path}: cannot read the file ({err.strerror}).") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ParameterError(f"{path}: not valid TOML ({err}).") from None
+    return text, parse_sweep_spec(doc, str(path), path.parent)
+
+
+def load_sweep_spec(path: str | Path) -> SweepSpec:
+    """Read a sweep spec TOML file (see :func:`parse_sweep_spec`)."""
+    return _read_spec(Path(path))[1]
+
+
+# ------------------------------------------------------------------------- running
+
+
+def run_chunk(spec: SweepSpec, index: int) -> pd.DataFrame:
+    """Run chunk ``index`` of ``spec``: one row per variant with ``variant`` (the global
+    index), the swept parameter values, every metric, the solver statistics and
+    ``status``. A variant whose combination of values is not allowed is not run: its
+    metrics are missing and its status reads ``invalid parameters: <why>``."""
+    rows = spec.chunk_range(index)
+    values = spec.chunk_values(index)
+    variants, valid, status = [], [], []
+    for i in range(len(rows)):
+        try:
+            variants.append(spec.base.with_values({path: float(v[i]) for path, v in values.items()}))
+            valid.append(i)
+            status.append("")
+        except ParameterError as err:
+            status.append(f"invalid parameters: {err}")
+    batch = simulate_batch(variants, spec.experiment, spec.model) if variants else None
+    table = pd.DataFrame({"variant": np.arange(rows.start, rows.stop, dtype=np.int64), **values})
+    for name in spec.metric_columns:
+        if name == "limit_cycle":
+            column = pd.array([pd.NA] * len(rows), dtype="boolean")
+        else:
+            column = np.full(len(rows), np.nan)
+        if batch is not None:
+            column[valid] = batch[name].to_numpy()
+        table[name] = column
+    for name in STATS_COLUMNS:
+        column = np.zeros(len(rows), dtype=np.int64)
+        if batch is not None:
+            column[valid] = batch[name].to_numpy()
+        table[name] = column
+    if batch is not None:
+        for i, message in zip(valid, batch["status"], strict=True):
+            status[i] = message
+    table["status"] = pd.array(status, dtype="str")
+    return table
+
+
+def chunk_path(out_dir: str | Path, index: int) -> Path:
+    """Where chunk ``index`` of a sweep in ``out_dir`` is stored."""
+    return Path(out_dir) / "chunks" / f"chunk_{index:06d}.parquet"
+
+
+def _write_chunk(path: Path, table: pd.DataFrame) -> None:
+    """Write one chunk's table atomically (temporary file, then rename)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    arrow = pa.Table.from_pandas(table, preserve_index=False)
+    write_atomic(path, lambda tmp: pq.write_table(arrow, tmp))
+
+
+def _run_local(spec: SweepSpec, todo: Sequence[int]) -> Iterator[tuple[int, pd.DataFrame]]:
+    for index in todo:
+        yield index, run_chunk(spec, index)
+
+
+def _run_on_cluster(spec: SweepSpec, todo: Sequence[int], scheduler: str) -> Iterator[tuple[int, pd.DataFrame]]:
+    """One Dask task per chunk; results come back here as they finish. A task lost with
+    its worker is run again by the scheduler, and only its first result arrives."""
+    from distributed import Client, as_completed
+
+    try:  # the connect timeout is Dask's distributed.comm.timeouts.connect
+        client = Client(scheduler, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise ParameterError(f"scheduler = {scheduler!r}: cannot connect to a Dask scheduler there ({err}).") from None
+    with client:
+        futures = {
+            client.submit(run_chunk, spec, index, key=f"edmsim-sweep-{spec.digest[:16]}-{index:06d}"): index
+            for index in todo
+        }
+        for future in as_completed(futures, loop=client.loop):
+            yield futures.pop(future), future.result()
+            future.release()
+
+
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    text = json.dumps(doc, indent=1) + "\n"
+    write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def _manifest(spec: SweepSpec, finished: Iterable[int], complete: bool) -> dict[str, Any]:
+    return {
+        "format": _FORMAT,
+        "spec_hash": spec.digest,
+        "experiment": spec.experiment,
+        "model": spec.model,
+        "method": spec.method,
+        "parameters": list(spec.names),
+        "n_variants": spec.n_variants,
+        "chunk_size": spec.chunk_size,
+        "n_chunks": spec.n_chunks,
+        "complete": complete,
+        "finished_chunks": sorted(finished),
+        "base_parameters": spec.base.to_dict(),
+    }
+
+
+def _prepare_output(out: Path, spec: SweepSpec, spec_text: str) -> set[int]:
+    """Check that ``out`` is new or holds this sweep, remove the temporary files of a
+    killed run, copy the spec, and return the chunks already done (their files exist:
+    a chunk file is only ever complete, as it is renamed into place)."""
+    manifest_path, chunks = out / "manifest.json", out / "chunks"
+    if manifest_path.exists():
+        try:
+            old_hash = json.loads(manifest_path.read_text(encoding="utf-8"))["spec_hash"]
+        except (ValueError, KeyError, TypeError):
+            raise ParameterError(f"{manifest_path} is not a sweep manifest: use another output directory.") from None
+        if old_hash != spec.digest:
+            raise ParameterError(
+                f"{out} holds a different sweep (spec hash {old_hash[:12]}, this spec {spec.digest[:12]}): "
+                "use another output directory, or delete it to start over."
+            )
+    elif chunks.exists() and any(chunks.glob("chunk_*.parquet")):
+        raise ParameterError(f"{out} has chunk files but no manifest.json: use another output directory.")
+    for stale in [*out.glob(".*.tmp"), *chunks.glob(".*.tmp")]:  # left by a killed run
+        stale.unlink()
+    done = {int(p.stem.removeprefix("chunk_")) for p in chunks.glob("chunk_*.parquet")}
+    write_atomic(out / "spec.toml", lambda tmp: tmp.write_text(spec_text, encoding="utf-8"))
+    return {k for k in done if k < spec.n_chunks}
+
+
+def _write_table(out: Path, spec: SweepSpec) -> Path:
+    """Concatenate the chunk files into ``metrics.parquet``, a few chunks in memory at a time."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = out / "metrics.parquet"
+
+    def write(tmp: Path) -> None:
+        with pq.ParquetWriter(tmp, pq.read_schema(chunk_path(out, 0))) as writer:
+            pending: list[pa.Table] = []
+            for index in range(spec.n_chunks):
+                pending.append(pq.read_table(chunk_path(out, index)))
+                if sum(t.num_rows for t in pending) >= _ROW_GROUP_ROWS or index == spec.n_chunks - 1:
+                    writer.write_table(pa.concat_tables(pending))
+                    pending = []
+
+    write_atomic(path, write)
+    return path
+
+
+def _write_dataset(out: Path, spec: SweepSpec) -> Path:
+    """``metrics.nc`` from ``metrics.parquet``, one column in memory at a time. A grid has
+    one dimension per swept parameter; random and lhs have ``variant``. ``limit_cycle`` is
+    stored as int8 (1 true, 0 false) with -1 as fill value for runs without a value."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+    import xarray as xr
+
+    source = pq.ParquetFile(out / "metrics.parquet")
+
+    def column(name: str) -> np.ndarray:
+        values = source.read(columns=[name]).column(0)
+        if name == "limit_cycle":
+            return pc.fill_null(values.cast(pa.int8()), -1).to_numpy()
+        return values.to_numpy(zero_copy_only=False)
+
+    if spec.method == "grid":
+        dims: tuple[str, ...] = spec.names
+        coords: dict[str, Any] = {p.path: np.asarray(p.values) for p in spec.parameters}  # type: ignore[union-attr]
+    else:
+        dims = ("variant",)
+        coords = {"variant": column("variant"), **{name: ("variant", column(name)) for name in spec.names}}
+    attrs: dict[str, Any] = {
+        "experiment": spec.experiment,
+        "model": spec.model,
+        "method": spec.method,
+        "spec_hash": spec.digest,
+    }
+    if spec.seed is not None:
+        attrs["seed"] = spec.seed
+    names = [*spec.metric_columns, *STATS_COLUMNS, "status"]
+    path = out / "metrics.nc"
+
+    def write(tmp: Path) -> None:
+        xr.Dataset(coords=coords, attrs=attrs).to_netcdf(tmp, engine="h5netcdf")
+        for name in names:
+            data = xr.DataArray(column(name).reshape(spec.shape), dims=dims)
+            encoding = {}
+            if name == "limit_cycle":
+                data.attrs = {"flag_values": [0, 1], "flag_meanings": "no_limit_cycle limit_cycle"}
+                encoding = {name: {"_FillValue": np.int8(-1)}}
+            xr.Dataset({name: data}).to_netcdf(tmp, mode="a", engine="h5netcdf", encoding=encoding)
+
+    write_atomic(path, write)
+    return path
+
+
+def _write_figure(out: Path, spec: SweepSpec) -> Path | None:
+    """``heatmap_<metric>.png`` for a two-parameter grid, ``distribution_<metric>.png``
+    for random and lhs; other grids get no figure."""
+    from .plotting import save_figure
+    from .sweep_plots import plot_sweep_distribution, plot_sweep_heatmap, quantity_unit
+
+    metric = spec.plot_metric
+    if spec.method == "grid" and len(spec.parameters) == 2:
+        ax = plot_sweep_heatmap(out, metric, x=spec.names[0], y=spec.names[1])
+        return save_figure(ax, out / f"heatmap_{metric}.png")
+    if spec.method != "grid":
+        ax = plot_sweep_distribution(out, metric)
+        method = "Monte Carlo" if spec.method == "random" else "Latin hypercube"
+        swept = ", ".join(quantity_unit(name)[2] for name in spec.names)
+        ax.set_title(
+            f"{method}, {spec.n_variants} variants of {swept}\n{spec.experiment} experiment, {spec.model} model"
+        )
+        return save_figure(ax, out / f"distribution_{metric}.png")
+    return None
+
+
+def run_sweep(spec_path: str | Path, out_dir: str | Path, scheduler: str | None = None, progress: bool = True) -> Path:
+    """Run the sweep of the spec file ``spec_path`` into ``out_dir`` and return ``out_dir``.
+
+    Chunks already in ``out_dir`` are kept (the manifest's spec hash must match); the rest
+    run here in one process (``scheduler=None``), or as one task per chunk on the Dask
+    cluster at ``scheduler`` (e.g. ``"tcp://10.0.0.5:8786"``; workers need edmsim
+    installed and are best started with one thread each, as a chunk is parallel itself).
+    Then writes ``metrics.parquet``, ``metrics.nc`` and the figure. ``progress`` shows a
+    bar on stderr. One run at a time per ``out_dir``.
+    """
+    from tqdm import tqdm
+
+    spec_path, out = Path(spec_path), Path(out_dir)
+    spec_text, spec = _read_spec(spec_path)
+    out.mkdir(parents=True, exist_ok=True)
+    finished = _prepare_output(out, spec, spec_text)
+    _write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
+    todo = [k for k in range(spec.n_chunks) if k not in finished]
+    done_variants = sum(len(spec.chunk_range(k)) for k in finished)
+    runs = _run_local(spec, todo) if scheduler is None else _run_on_cluster(spec, todo, scheduler)
+    with tqdm(
+        total=spec.n_variants,
+        initial=done_variants,
+        unit="variant",
+        desc="sweep",
+        file=sys.stderr,
+        disable=not progress,
+    ) as bar:
+        for index, table in runs:
+            _write_chunk(chunk_path(out, index), table)
+            finished.add(index)
+            _write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
+            bar.update(len(table))
+    _write_table(out, spec)
+    _write_dataset(out, spec)
+    _write_figure(out, spec)
+    _write_json(out / "manifest.json", _manifest(spec, finished, complete=True))
+    return out
