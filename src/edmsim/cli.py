@@ -1,4 +1,4 @@
-"""The ``edmsim`` command line: ``params``, ``simulate`` and ``reproduce``.
+"""The ``edmsim`` command line: ``params``, ``simulate``, ``reproduce`` and ``sweep``.
 
 Every bad input (unknown preset, bad config file, unknown experiment or model) ends in one
 sentence on stderr, ``Error: ...``, and a non-zero exit status, never a traceback.
@@ -238,3 +238,19 @@ def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
     for finding in findings(results):
         click.echo(f"{finding.verdict:<15} {finding.claim}")
     click.echo(f"Wrote {len(_FIGURES)} figures, {sum(map(len, results.values()))} traces, metrics.json and report.md to {out}.")
+
+
+@main.command()
+@click.argument("spec", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+    help="Output directory; a sweep already there with the same spec resumes.",
+)
+@click.option("--scheduler", metavar="tcp://HOST:PORT", help="Run the chunks on this Dask scheduler  [default: here].")
+@click.option("--progress/--no-progress", default=True, help="Progress bar on stderr  [default: on].")
+def sweep(spec: Path, out: Path, scheduler: str | None, progress: bool) -> None:
+    """Run a parameter sweep from a TOML spec: chunked, resumable, local or on Dask."""
+    from .sweep import run_sweep
+
+    run_sweep(spec, out, scheduler=scheduler, progress=progress)
+    click.echo(f"Wrote metrics.parquet, metrics.nc and the figure to {out}.")
