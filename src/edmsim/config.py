@@ -67,6 +67,8 @@ def load_config(path: str | Path) -> SystemParams:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ParameterError(f"{path}: cannot read the file ({err.strerror}).") from None
+    except UnicodeDecodeError as err:
+        raise ParameterError(f"{path}: not valid TOML (TOML files are UTF-8; byte {err.start} is not).") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

@@ -83,7 +83,10 @@ class _Block:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"{name} = {value!r} has the wrong type: expected {_describe(meta)}.")
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:  # an integer beyond the float range
+                value = math.inf
             object.__setattr__(self, f.name, value)
             ok = math.isfinite(value)
             ok = ok and (meta.get("gt") is None or value > meta["gt"])

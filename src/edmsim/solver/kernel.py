@@ -267,6 +267,15 @@ def _stop_shaft(x, mode, p, motor, screw):
 
 
 @jit
+def _touch(x, p):
+    """Put the electrode exactly on the workpiece surface (gap 0, never below): the located
+    contact is off by rounding, and a gap of -1e-17 m would re-trigger contact at release."""
+    x[X_THS] = (p[P_Z0] - x[X_W]) / p[P_R]
+    while electrode_position(x, p) - x[X_W] < 0.0:
+        x[X_THS] = np.nextafter(x[X_THS], -np.inf)
+
+
+@jit
 def transition(k, x, mode, p):
     """Apply the mode change of guard ``k`` at a located crossing (with its state resets)."""
     if k == G_FRICTION:
@@ -289,6 +298,7 @@ def transition(k, x, mode, p):
     elif k == G_STOP:
         if mode[M_STOP] == ST_FREE:  # electrode reaches the workpiece: inelastic stop
             _stop_shaft(x, mode, p, False, True)
+            _touch(x, p)
             mode[M_STOP] = ST_BLOCKED
             if mode[M_BACKLASH] == BL_RIGID and mode[M_FRICTION] != FR_FREE:
                 mode[M_FRICTION] = FR_STUCK
