@@ -15,7 +15,7 @@ from click.testing import CliRunner, Result
 
 import edmsim
 from edmsim.cli import main
-from edmsim.report import findings, metric_display
+from edmsim.report import findings, format_metric
 
 MOTION_COLUMNS = [
     "time_s",
@@ -199,21 +199,23 @@ def test_report_judges_every_finding_from_the_metrics(reproduced: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "unit"),
+    ("name", "value", "shown"),
     [
-        ("settling_time_s", "ms"),
-        ("overshoot_pct", "%"),
-        ("steady_state_error_m", "µm"),
-        ("peak_velocity_m_s", "mm/s"),
-        ("peak_velocity_rad_s", "rad/s"),
-        ("iae_m_s", "µm·ms"),
-        ("itae_m_s2", "µm·ms²"),
-        ("iae_rad_s_s", "rad/s·ms"),
-        ("tail_peak_to_peak_m", "µm"),
+        ("settling_time_s", 0.0823, "82.3 ms"),
+        ("overshoot_pct", 0.6789, "0.6789 %"),
+        ("steady_state_error_m", -5.723e-6, "-5.723 µm"),
+        ("peak_velocity_m_s", 0.01127, "11.27 mm/s"),
+        ("peak_velocity_rad_s", 426.2, "426.2 rad/s"),
+        ("iae_m_s", 5.766e-6, "5.766 µm·s"),
+        ("itae_m_s2", 1.736e-7, "0.1736 µm·s²"),
+        ("iae_rad_s_s", 7.562, "7.562 (rad/s)·s"),
+        ("tail_peak_to_peak_m", 6.795e-9, "0.006795 µm"),
+        ("time_to_reference_s", None, "never"),
+        ("limit_cycle", False, "no"),
     ],
 )
-def test_report_shows_metrics_in_display_units(name: str, unit: str) -> None:
-    assert metric_display(name)[2] == unit
+def test_report_shows_metrics_in_display_units(name: str, value: float | bool | None, shown: str) -> None:
+    assert format_metric(name, value) == shown
 
 
 def test_findings_follow_the_metrics_not_the_paper() -> None:

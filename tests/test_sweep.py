@@ -22,7 +22,7 @@ import edmsim.sweep
 from edmsim import ParameterError, lee2016
 from edmsim.batch import simulate_batch
 from edmsim.sweep import GridAxis, Normal, SweepSpec, Uniform, chunk_path, load_sweep_spec, parse_sweep_spec, run_sweep
-from edmsim.sweep_plots import plot_sweep_distribution, plot_sweep_heatmap, quantity_unit
+from edmsim.sweep_plots import plot_sweep_distribution, plot_sweep_heatmap
 
 EXAMPLE = Path(__file__).parents[1] / "examples" / "sweep_kp_coulomb.toml"
 SHORT_SERVO = {"solver.output_interval_s": 1e-4, "experiment.servo_duration_s": 0.05}
@@ -424,13 +424,11 @@ def test_chunk_file_is_written_atomically_by_name(tmp_path: Path) -> None:
 # ----------------------------------------------------------------------- figures
 
 
-def test_quantity_unit_reads_parameter_and_metric_units() -> None:
-    assert quantity_unit(KP) == (1.0, "V/m", "controller: kp")
-    assert quantity_unit(COULOMB) == (1e3, "mN m", "friction: coulomb torque")
-    assert quantity_unit("settling_time_s", [0.02, 0.19]) == (1e3, "ms", "settling time")
-    assert quantity_unit("overshoot_pct") == (1.0, "%", "overshoot")
-    assert quantity_unit("iae_m_s") == (1e6, "µm s", "IAE")
-    assert quantity_unit("peak_velocity_m_s") == (1e3, "mm/s", "peak velocity")
+@pytest.mark.parametrize(("low_s", "high_s", "unit"), [(2e-6, 9e-6, "µs"), (0.02, 0.19, "ms"), (0.5, 2.5, "s")])
+def test_distribution_shows_the_metric_in_the_unit_its_values_read_best(low_s: float, high_s: float, unit: str) -> None:
+    values = pd.DataFrame({"settling_time_s": np.linspace(low_s, high_s, 20)})
+    ax = plot_sweep_distribution(values, "settling_time_s")
+    assert ax.get_xlabel() == f"settling time ({unit})"
 
 
 def synthetic_grid() -> xr.Dataset:
@@ -454,7 +452,7 @@ def test_heatmap_hatches_and_labels_the_limit_cycle_region_and_shows_units(tmp_p
     ax = plot_sweep_heatmap(synthetic_grid(), "settling_time_s", x=KP, y=COULOMB)
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == ["limit cycle", "no value (run failed)"]
-    assert ax.get_xlabel() == "controller: kp (V/m)" and ax.get_ylabel() == "friction: coulomb torque (mN m)"
+    assert ax.get_xlabel() == "controller: kp (V/m)" and ax.get_ylabel() == "friction: coulomb torque (mN·m)"
     assert ax.figure.axes[1].get_ylabel() == "settling time (ms)"
     hatched = [c for c in ax.collections if isinstance(c, ContourSet) and c.hatches and c.hatches[0]]
     assert len(hatched) == 1

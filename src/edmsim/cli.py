@@ -14,15 +14,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
+import numpy as np
 
 from .config import load_config, to_toml
 from .experiments import EXPERIMENTS, Model
 from .experiments import simulate as run_experiment
 from .params import ParameterError, SystemParams
-from .plotting import display_unit, plot_signal, save_figure
+from .plotting import plot_signal, save_figure
 from .presets import PRESETS, get_preset
-from .report import MODELS, build_report, findings, format_metric, metric_display
+from .report import MODELS, build_report, findings, format_metric
 from .result import SimulationError, SimulationResult, write_atomic
+from .units import display
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -143,8 +145,7 @@ def _summary(result: SimulationResult) -> str:
     """Metrics of one run, one per line, in display units."""
     lines = [f"{result.experiment.name}, {result.model} model ({result.experiment.title}):"]
     for name, value in result.metrics.items():
-        label, _, _ = metric_display(name)
-        lines.append(f"  {label:<22} {format_metric(name, value)}")
+        lines.append(f"  {display(name).label:<22} {format_metric(name, value)}")
     return "\n".join(lines)
 
 
@@ -165,10 +166,12 @@ def _plot_figure(fig: _Figure, by_model: dict[str, SimulationResult], system: Sy
     end_s = runs[0].time_s[-1]
     tail = [r[fig.signal][r.time_s >= _ZOOM_FROM * end_s] for r in runs]
     low, high = min(min(t.min() for t in tail), reference), max(max(t.max() for t in tail), reference)
-    scale, _ = display_unit(fig.signal)
+    # the units plot_signal chose, from the same values
+    time = display("time_s", np.concatenate([r.time_s for r in runs]))
+    shown = display(fig.signal, np.concatenate([r[fig.signal] for r in runs]))
     pad = 0.15 * (high - low)
-    zoom.set_xlim(_ZOOM_FROM * end_s * 1e3, end_s * 1e3)
-    zoom.set_ylim((low - pad) * scale, (high + pad) * scale)
+    zoom.set_xlim(_ZOOM_FROM * end_s * time.scale, end_s * time.scale)
+    zoom.set_ylim((low - pad) * shown.scale, (high + pad) * shown.scale)
     zoom.get_legend().remove()
     zoom.set_title(f"zoom: last {100 * (1 - _ZOOM_FROM):.0f} % of the run", fontsize="medium")
     figure.suptitle(fig.title(system))

@@ -11,35 +11,19 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from .result import write_atomic
+from .units import display
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
 
     from .result import SimulationResult
 
-__all__ = ["DISPLAY_UNITS", "display_unit", "plot_signal", "plot_tracked", "save_figure"]
+__all__ = ["plot_signal", "plot_tracked", "save_figure"]
 
-# SI suffix of a signal name -> (scale to display, display unit)
-DISPLAY_UNITS: dict[str, tuple[float, str]] = {
-    "_m_s": (1e3, "mm/s"),
-    "_rad_s": (1.0, "rad/s"),
-    "_m": (1e6, "µm"),
-    "_s": (1e6, "µs"),
-    "_v": (1.0, "V"),
-    "_a": (1.0, "A"),
-    "_rad": (1.0, "rad"),
-    "_j": (1.0, "J"),
-}
 _STYLE = {"linear": {"color": "tab:blue", "ls": "--"}, "nonlinear": {"color": "tab:red", "ls": "-"}}
-
-
-def display_unit(signal: str) -> tuple[float, str]:
-    """Scale and unit to display ``signal`` in, from its SI suffix (longest suffix first)."""
-    for suffix in sorted(DISPLAY_UNITS, key=len, reverse=True):
-        if signal.endswith(suffix):
-            return DISPLAY_UNITS[suffix]
-    return 1.0, ""
 
 
 def _pyplot() -> Any:
@@ -60,19 +44,20 @@ def plot_signal(
     reference: float | None = None,
     label: str | None = None,
 ) -> Axes:
-    """Overlay ``signal`` of several results against time in ms, labelled by model."""
+    """Overlay ``signal`` of several results against time, labelled by model, both axes in
+    the units :func:`~edmsim.units.display` picks from the values."""
     plt = _pyplot()
     if ax is None:
         _, ax = plt.subplots(figsize=(7.0, 4.2), layout="constrained")
-    scale, unit = display_unit(signal)
+    time = display("time_s", np.concatenate([res.time_s for res in results]))
+    shown = display(signal, np.concatenate([res[signal] for res in results]))
     for res in results:
         style = _STYLE.get(res.model, {})
-        ax.plot(res.time_s * 1e3, res[signal] * scale, label=res.model, lw=1.6, **style)
+        ax.plot(res.time_s * time.scale, res[signal] * shown.scale, label=res.model, lw=1.6, **style)
     if reference is not None:
-        ax.axhline(reference * scale, color="0.4", lw=0.9, ls=":", label="reference")
-    name = label or signal.rsplit("_", 1)[0].replace("_", " ")
-    ax.set_xlabel("time (ms)")
-    ax.set_ylabel(f"{name} ({unit})" if unit else name)
+        ax.axhline(reference * shown.scale, color="0.4", lw=0.9, ls=":", label="reference")
+    ax.set_xlabel(time.axis_label)
+    ax.set_ylabel(shown._replace(label=label or shown.label).axis_label)
     ax.grid(True, alpha=0.3)
     ax.legend()
     return ax

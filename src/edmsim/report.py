@@ -12,8 +12,9 @@ import numpy as np
 
 from .experiments import Model
 from .result import SimulationResult
+from .units import display
 
-__all__ = ["MODELS", "Finding", "Results", "build_report", "findings", "format_metric", "metric_display"]
+__all__ = ["MODELS", "Finding", "Results", "build_report", "findings", "format_metric"]
 
 MODELS: tuple[Model, ...] = ("linear", "nonlinear")
 Results = Mapping[str, Mapping[str, SimulationResult]]
@@ -30,44 +31,26 @@ EDM_SLOWDOWN = 9.0
 
 Metric = float | bool | None
 
-# SI suffix of a metric name -> (scale to display, display unit), longest suffix first
-_SUFFIXES = {"_rad_s": (1.0, "rad/s"), "_m_s": (1e3, "mm/s"), "_pct": (1.0, "%"), "_m": (1e6, "µm"), "_s": (1e3, "ms")}
-
-
-def _suffix(name: str) -> tuple[str, float, str]:
-    for suffix, (scale, unit) in _SUFFIXES.items():
-        if name.endswith(suffix):
-            return name.removesuffix(suffix), scale, unit
-    return name, 1.0, ""
-
-
-def metric_display(name: str) -> tuple[str, float, str]:
-    """Label, scale from SI and display unit of a metric key.
-
-    >>> metric_display("settling_time_s")
-    ('settling time', 1000.0, 'ms')
-    >>> metric_display("iae_m_s")
-    ('IAE', 1000000000.0, 'µm·ms')
-    """
-    for kind, power in (("iae_", 1), ("itae_", 2)):
-        if name.startswith(kind):
-            _, scale, unit = _suffix("_" + name.removeprefix(kind).rsplit("_", 1)[0])
-            return kind[:-1].upper(), scale * 1e3**power, f"{unit}·ms" + ("²" if power == 2 else "")
-    label, scale, unit = _suffix(name)
-    return label.replace("_", " "), scale, unit
-
-
 def _number(name: str, value: Metric) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     if value is None:
         return "never" if name == "time_to_reference_s" else "—"
-    return f"{value * metric_display(name)[1]:.4g}"
+    return f"{value * display(name).scale:.4g}"
 
 
 def format_metric(name: str, value: Metric) -> str:
-    """A metric value in its display unit, 4 significant digits ("never" if never reached)."""
-    unit = metric_display(name)[2] if isinstance(value, float) else ""
+    """A metric value in its display unit, 4 significant digits ("never" if never reached).
+
+    Each metric has one unit throughout the report, the one :func:`~edmsim.units.display`
+    gives without values, so that numbers side by side compare.
+
+    >>> format_metric("settling_time_s", 0.0823)
+    '82.3 ms'
+    >>> format_metric("time_to_reference_s", None)
+    'never'
+    """
+    unit = display(name).unit if isinstance(value, float) else ""
     return f"{_number(name, value)} {unit}".rstrip()
 
 
@@ -97,7 +80,7 @@ def _pair(results: Results, experiment: str, metric: str) -> tuple[Metric, Metri
 def _compare(results: Results, experiment: str, metric: str) -> tuple[float | None, str]:
     """The nonlinear/linear ratio of a metric and a sentence quoting both values."""
     lin, nl = _pair(results, experiment, metric)
-    label = metric_display(metric)[0]
+    label = display(metric).label
     ratio = _ratio(lin, nl)
     text = f"{label} {format_metric(metric, lin)} (linear) vs {format_metric(metric, nl)} (nonlinear)"
     return ratio, f"{text}, ratio {_fmt_ratio(ratio)}"
@@ -236,7 +219,7 @@ def _metrics_table(by_model: Mapping[str, SimulationResult]) -> list[str]:
     lin, nl = by_model["linear"].metrics, by_model["nonlinear"].metrics
     rows = []
     for name in lin:
-        label, _, unit = metric_display(name)
+        _, unit, label = display(name)
         rows.append(
             [
                 label,

@@ -703,7 +703,8 @@ def _write_figure(out: Path, spec: SweepSpec) -> Path | None:
     """``heatmap_<metric>.png`` for a two-parameter grid, ``distribution_<metric>.png``
     for random and lhs; other grids get no figure."""
     from .plotting import save_figure
-    from .sweep_plots import plot_sweep_distribution, plot_sweep_heatmap, quantity_unit
+    from .sweep_plots import plot_sweep_distribution, plot_sweep_heatmap
+    from .units import display
 
     metric = spec.plot_metric
     if spec.method == "grid" and len(spec.parameters) == 2:
@@ -712,7 +713,7 @@ def _write_figure(out: Path, spec: SweepSpec) -> Path | None:
     if spec.method != "grid":
         ax = plot_sweep_distribution(out, metric)
         method = "Monte Carlo" if spec.method == "random" else "Latin hypercube"
-        swept = ", ".join(quantity_unit(name)[2] for name in spec.names)
+        swept = ", ".join(display(name).label for name in spec.names)
         ax.set_title(
             f"{method}, {spec.n_variants} variants of {swept}\n{spec.experiment} experiment, {spec.model} model"
         )

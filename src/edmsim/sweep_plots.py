@@ -1,7 +1,7 @@
 """Figures of a sweep: a heatmap over two grid parameters with the limit-cycle region
 hatched, and the distribution of a Monte Carlo metric (histogram and empirical CDF).
 
-Values are SI inside and shown in the units people read (:func:`quantity_unit`).
+Values are SI inside and shown in the units people read (:func:`edmsim.units.display`).
 """
 
 from __future__ import annotations
@@ -11,74 +11,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .plotting import DISPLAY_UNITS, _pyplot, display_unit
+from .plotting import _pyplot
+from .units import display
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
     import xarray as xr
     from matplotlib.axes import Axes
 
-__all__ = ["plot_sweep_distribution", "plot_sweep_heatmap", "quantity_unit"]
-
-# Unit suffixes of parameters and metrics that display_unit (made for signals) misreads:
-# scale to display, display unit.
-_UNITS: dict[str, tuple[float, str]] = {
-    "_nm_s_per_rad": (1.0, "N m s/rad"),
-    "_v_s_per_rad": (1.0, "V s/rad"),
-    "_nm_per_rad": (1.0, "N m/rad"),
-    "_m3_per_j": (1.0, "m³/J"),
-    "_v_per_m_s": (1.0, "V/(m s)"),
-    "_v_s_per_m": (1.0, "V s/m"),
-    "_nm_per_a": (1.0, "N m/A"),
-    "_m_per_v": (1e6, "µm/V"),
-    "_v_per_m": (1.0, "V/m"),
-    "_kg_m2": (1.0, "kg m²"),
-    "_ohm": (1.0, "Ω"),
-    "_pct": (1.0, "%"),
-    "_m2": (1e4, "cm²"),
-    "_nm": (1e3, "mN m"),
-    "_kg": (1.0, "kg"),
-    "_h": (1e3, "mH"),
-}
-# a display unit that reads better one prefix up once values reach 1e4 of it
-_PREFIX_UP = {"µs": (1e-3, "ms"), "µm": (1e-3, "mm")}
-
-
-def quantity_unit(name: str, values: Any = None) -> tuple[float, str, str]:
-    """Scale, unit and label to display the parameter or metric ``name`` in.
-
-    The integral criteria (``iae_<u>_s``, ``itae_<u>_s2``) take the unit of ``<u>``
-    times s or s²; other names take the longest matching unit suffix, of
-    :data:`~edmsim.plotting.DISPLAY_UNITS` or of the compound units of parameters. With
-    ``values``, µs and µm become ms and mm when the values reach 1e4 of them.
-
-    >>> quantity_unit("controller.kp_v_per_m")
-    (1.0, 'V/m', 'controller: kp')
-    >>> quantity_unit("settling_time_s", [0.02, 0.19])
-    (1000.0, 'ms', 'settling time')
-    """
-    section, _, field = name.rpartition(".")
-    scale, unit, stem = 1.0, "", field
-    for criterion, power in (("iae_", "s"), ("itae_", "s²")):
-        if field.startswith(criterion):
-            tracked_unit = field.removeprefix(criterion).rsplit("_", 1)[0]
-            scale, unit = display_unit(f"x_{tracked_unit}")
-            stem, unit = criterion.rstrip("_").upper(), f"{unit} {power}".strip()
-            break
-    else:
-        units = {**DISPLAY_UNITS, **_UNITS}
-        suffix = next((s for s in sorted(units, key=len, reverse=True) if field.endswith(s)), None)
-        if suffix is not None:
-            (scale, unit), stem = units[suffix], field.removesuffix(suffix)
-    if values is not None and unit in _PREFIX_UP:
-        magnitude = np.abs(np.asarray(values, dtype=float))
-        magnitude = magnitude[np.isfinite(magnitude)]
-        if magnitude.size and magnitude.max() * scale >= 1e4:
-            factor, unit = _PREFIX_UP[unit]
-            scale *= factor
-    label = stem.replace("_", " ")
-    return scale, unit, f"{section}: {label}" if section else label
-
+__all__ = ["plot_sweep_distribution", "plot_sweep_heatmap"]
 
 def _open_dataset(source: xr.Dataset | str | Path) -> xr.Dataset:
     """A sweep's dataset: as given, or ``metrics.nc`` of a sweep directory, or a ``.nc`` file."""
@@ -137,9 +78,10 @@ def plot_sweep_heatmap(
     ds = ds.squeeze([d for d in ds.dims if d not in (x, y)], drop=True).sortby([x, y]).transpose(y, x)
     if ax is None:
         _, ax = plt.subplots(figsize=(7.6, 5.6), layout="constrained")
-    scale, unit, label = quantity_unit(metric, ds[metric].values)
-    shown = ds[metric].values * scale
-    (xs, xunit, xlabel), (ys, yunit, ylabel) = quantity_unit(x), quantity_unit(y)
+    coloured = display(metric, ds[metric].values)
+    shown = ds[metric].values * coloured.scale
+    xd, yd = display(x, ds[x].values), display(y, ds[y].values)
+    xs, ys = xd.scale, yd.scale
     xe, xscale = _edges(ds[x].values)
     ye, yscale = _edges(ds[y].values)
     cmap = plt.get_cmap("viridis").with_extremes(bad="0.82")
@@ -148,7 +90,7 @@ def plot_sweep_heatmap(
     ax.set_yscale(yscale)
     _grid_ticks(ax.xaxis, ds[x].values * xs)
     _grid_ticks(ax.yaxis, ds[y].values * ys)
-    ax.figure.colorbar(mesh, ax=ax, label=f"{label} ({unit})" if unit else label)
+    ax.figure.colorbar(mesh, ax=ax, label=coloured.axis_label)
     if ds[x].size * ds[y].size <= 144:
         _annotate(ax, ds[x].values * xs, ds[y].values * ys, shown, mesh)
     handles = []
@@ -166,11 +108,11 @@ def plot_sweep_heatmap(
         handles.append(Patch(facecolor="0.82", label="no value (run failed)"))
     if handles:
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.13), ncols=len(handles), frameon=False)
-    ax.set_xlabel(f"{xlabel} ({xunit})" if xunit else xlabel)
-    ax.set_ylabel(f"{ylabel} ({yunit})" if yunit else ylabel)
+    ax.set_xlabel(xd.axis_label)
+    ax.set_ylabel(yd.axis_label)
     where = f"{ds.attrs['experiment']} experiment, {ds.attrs['model']} model" if "experiment" in ds.attrs else ""
     ax.set_title(
-        f"{label.capitalize()} over {xlabel.split(': ')[-1]} × {ylabel.split(': ')[-1]}"
+        f"{coloured.label.capitalize()} over {xd.label.split(': ')[-1]} × {yd.label.split(': ')[-1]}"
         + (f"\n{where}" if where else "")
     )
     return ax
@@ -234,8 +176,8 @@ def plot_sweep_distribution(table: pd.DataFrame | str | Path, metric: str, ax: A
     finite = raw[np.isfinite(raw)]
     if finite.size == 0:
         raise ValueError(f"{metric} has no finite value in this sweep: nothing to plot.")
-    scale, unit, label = quantity_unit(metric, finite)
-    data = np.sort(finite * scale)
+    shown = display(metric, finite)
+    data, unit = np.sort(finite * shown.scale), shown.unit
     if ax is None:
         _, ax = plt.subplots(figsize=(7.6, 4.8), layout="constrained")
     ax.hist(data, bins=min(60, max(10, int(np.sqrt(data.size)))), color="tab:blue", alpha=0.55, label="histogram")
@@ -281,6 +223,6 @@ def plot_sweep_distribution(table: pd.DataFrame | str | Path, metric: str, ax: A
         fontsize="small",
         frameon=False,
     )
-    ax.set_xlabel(f"{label} ({unit})" if unit else label)
+    ax.set_xlabel(shown.axis_label)
     ax.grid(True, alpha=0.3)
     return ax
