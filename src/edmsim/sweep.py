@@ -726,7 +726,7 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, scheduler: str | None 
 
     Chunks already in ``out_dir`` are kept (the manifest's spec hash must match); the rest
     run here in one process (``scheduler=None``), or as one task per chunk on the Dask
-    cluster at ``scheduler`` (e.g. ``"tcp://10.0.0.5:8786"``; workers need edmsim
+    cluster at ``scheduler`` (e.g. ``"tcp://127.0.0.1:8786"``; workers need edmsim
     installed and are best started with one thread each, as a chunk is parallel itself).
     Then writes ``metrics.parquet``, ``metrics.nc`` and the figure. ``progress`` shows a
     bar on stderr. One run at a time per ``out_dir``.
