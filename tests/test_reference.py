@@ -180,23 +180,8 @@ def budgeted_solve_ivp(monkeypatch: pytest.MonkeyPatch):
     return calls
 
 
-# solver/reference.py hands the switching to solve_ivp terminal events with direction=-1,
-# whose semantics differ from the kernel's "a guard below zero leaves the mode":
-MISSED_NEGATIVE_GUARD = (
-    "solver/reference.py: a solve_ivp event fires only on a sign change inside an interval, so a guard that is "
-    "already negative when an interval starts is never seen. At a contact the release guard Kt i < 0 (the servo "
-    "is already braking) is negative at once, settle_modes(..., k) skips it, and the reference holds the electrode "
-    "on the workpiece while the motor pulls it away (718 of 1001 samples, 9 % error in z)"
-)
-ZERO_GUARD_FIRES = (
-    "solver/reference.py: scipy counts a guard going 0 -> 0 as a downward crossing, so a guard that is exactly 0 "
-    "fires at once: with the electrode blocked while the gear is in its backlash gap the release guard (contact "
-    "torque) is exactly 0.0, the electrode is released at the instant of contact and the workpiece keeps eroding "
-    "under an electrode at rest (z error 0.4 %); the kernel needs g < 0 and keeps it blocked"
-)
-
-
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=MISSED_NEGATIVE_GUARD)
+# Switching semantics: the reference must follow the kernel's "a guard strictly below zero
+# leaves the mode", also where solve_ivp sees no sign change or a guard sits at exactly 0.
 def test_reference_lets_go_of_the_electrode_when_the_motor_pulls_back(
     preset: SystemParams, budgeted_solve_ivp
 ) -> None:
@@ -219,23 +204,7 @@ def test_reference_lets_go_of_the_electrode_when_the_motor_pulls_back(
     )
 
 
-@pytest.mark.parametrize(
-    "model",
-    [
-        pytest.param(
-            "linear",
-            marks=pytest.mark.xfail(
-                strict=True, raises=AssertionError, reason=MISSED_NEGATIVE_GUARD
-            ),
-        ),
-        pytest.param(
-            "nonlinear",
-            marks=pytest.mark.xfail(
-                strict=True, raises=AssertionError, reason=ZERO_GUARD_FIRES
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
 def test_fast_solver_agrees_with_the_reference_on_a_run_with_electrode_impacts(
     preset: SystemParams, model: str, budgeted_solve_ivp
 ) -> None:
@@ -251,15 +220,6 @@ def test_fast_solver_agrees_with_the_reference_on_a_run_with_electrode_impacts(
     assert _relative_error(fast, ref, "electrode_position_m") <= 10 * rtol
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=NoProgress,
-    reason=(
-        "solver/reference.py solve_reference: with the electrode exactly on the workpiece and at rest, the stop guard "
-        "is 0 at the start and stays 0 under rounding, solve_ivp reports the event at t0 itself, the transition flips "
-        "FREE <-> BLOCKED and the while loop restarts at the same t forever (no check that time advances): a hang"
-    ),
-)
 def test_reference_retracts_an_electrode_that_starts_on_the_workpiece(
     preset: SystemParams, budgeted_solve_ivp, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
+
+import numpy as np
 
 __all__ = [
     "ParameterError",
@@ -81,7 +84,7 @@ class _Block:
                     allowed = ", ".join(repr(c) for c in meta["choices"])
                     raise ParameterError(f"{name} = {value!r} is not allowed: choose one of {allowed}.")
                 continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
                 raise ParameterError(f"{name} = {value!r} has the wrong type: expected {_describe(meta)}.")
             try:
                 value = float(value)
@@ -108,7 +111,9 @@ class _Block:
 class MotorParams(_Block):
     """Permanent-magnet DC motor, eqs. (1)-(2) of Lee et al. 2016 (corrected, MODEL.md).
 
-    The viscous friction ``B`` is linear and therefore part of the linear model too.
+    The viscous friction ``B`` is linear and therefore part of the linear model too. In SI
+    units an ideal PMDC motor has ``Kt = Ke``; unequal values (as datasheets round them)
+    are accepted, but then the electrical and mechanical power no longer balance exactly.
     """
 
     section: ClassVar[str] = "motor"

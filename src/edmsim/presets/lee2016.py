@@ -26,7 +26,7 @@ Dead zone (Fig. 5)
 Saturation
     24 V: chosen, the supply of a small servo amplifier.
 Backlash (Fig. 6b)
-    half width 1.75e-3 rad at the screw (0.2 deg total, 1.4 um of electrode travel):
+    half width 1.75e-3 rad at the screw (0.2 deg and 2.8 um of electrode travel in total):
     chosen, typical of a commercial spur gear pair. Contact stiffness 1e3 N m/rad: chosen,
     a gear-mesh resonance near 1.2 kHz. Damping 0.4 N m s/rad: chosen, a damping ratio of
     about 0.05 of that resonance.

@@ -1,11 +1,13 @@
 """The compiled core: right-hand side, switching guards and an adaptive Dormand-Prince 5(4)
 integrator with event location (pure array functions, numba, cached on disk).
 
-Switching is handled honestly (MODEL.md, "Things already learned"): the model is smooth
-inside a *mode* (slip direction, stuck, backlash contact side, electrode on the workpiece),
-the mode is held fixed during a step, and a step that crosses a guard is cut back to the
-located crossing, where the mode changes. So no step straddles a discontinuity and the
-method keeps its order; a stuck shaft has exactly zero speed.
+Switching is handled honestly (MODEL.md, "Things already learned"): every jump of the
+right-hand side is a change of *mode* (slip direction, stuck, backlash contact side,
+electrode on the workpiece, integrator clamped); the mode is held fixed during a step, and
+a step that crosses a guard is cut back to the located crossing, where the mode changes.
+So no step straddles a discontinuity, and a stuck shaft has exactly zero speed. Inside a
+mode the right-hand side is continuous; its kinks (the dead-zone corners, the clip of the
+pushing-only contact force) are left to the step-size control.
 """
 
 from __future__ import annotations

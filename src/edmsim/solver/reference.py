@@ -16,6 +16,10 @@ from .kernel import guards, initialise, rhs, sample_controller, settle_modes, si
 
 __all__ = ["solve_reference"]
 
+# guards whose switching surface is the same on both sides of the switch (a backlash flank,
+# the integrator clamp): right after that switch the state sits on it, within rounding
+_SAME_SURFACE = (L.G_BACKLASH_POS, L.G_BACKLASH_NEG, L.G_INTEGRATOR)
+
 
 def solve_reference(
     p: np.ndarray, duration_s: float, output_interval_s: float, *, rtol: float = 1e-11, atol: float = 1e-14
@@ -39,7 +43,9 @@ def solve_reference(
     def make_event(k: int):  # noqa: ANN202 - scipy event protocol
         def event(t: float, x: np.ndarray) -> float:
             guards(x, mode, ctrl, p, g)
-            return float(g[k])
+            # the kernel leaves a mode when a guard goes strictly below zero; SciPy also
+            # counts 0 -> 0 as a crossing, so an exact zero reads as the smallest positive
+            return float(g[k]) if g[k] != 0.0 else 5e-324
 
         event.terminal = True  # type: ignore[attr-defined]
         event.direction = -1  # type: ignore[attr-defined]
@@ -49,7 +55,21 @@ def solve_reference(
     t = 0.0
     signals(0.0, y, mode, ctrl, p, out, 0)
     k_out = 1
+    instant = 0
+    on_surface = -1  # a guard whose two sides are one surface sits on it after its own switch
     while t < duration_s * (1 - 1e-14):
+        guards(y, mode, ctrl, p, g)
+        violated = [k for k in np.flatnonzero(g < 0.0) if k != on_surface]
+        on_surface = -1
+        if violated:  # already outside the mode (SciPy sees no crossing): switch at once
+            instant += 1
+            if instant > 1000:
+                raise RuntimeError(f"reference solver: modes keep switching at t = {t} s without time advancing")
+            k = int(violated[0])
+            transition(k, y, mode, p)
+            settle_modes(y, mode, ctrl, p, g, k)
+            continue
+        instant = 0
         t_stop = min(duration_s, ctrl[L.C_NEXT])
         sol = solve_ivp(f, (t, t_stop), y, method="DOP853", rtol=rtol, atol=atol_vec, events=events, dense_output=True)
         if sol.status == -1:
@@ -60,11 +80,13 @@ def solve_reference(
             k_out += 1
         y = sol.y[:, -1].copy()
         t = t_new
-        if sol.status == 1:  # an event: apply the first guard that fired
-            k = next(i for i, te in enumerate(sol.t_events) if te.size)
+        if sol.status == 1:  # an event: apply the earliest guard that fired
+            k = min((te[0], i) for i, te in enumerate(sol.t_events) if te.size)[1]
             y = sol.y_events[k][0].copy()
             transition(k, y, mode, p)
             settle_modes(y, mode, ctrl, p, g, k)
+            if k in _SAME_SURFACE:
+                on_surface = k
         elif t >= ctrl[L.C_NEXT] * (1 - 1e-13):
             sample_controller(t, y, mode, ctrl, p)
     return out
