@@ -6,7 +6,7 @@ filtered PID (clamping anti-windup) on the electrode position, 0.2 s of time. Th
 dead band is off, as the issue's model list has none.
 
 * edmsim: the compiled kernel (adaptive Dormand-Prince 5(4) with event-located switching),
-  at its default rtol 1e-7, atol 1e-9, and at the peers' rtol 1e-6.
+  at its default rtol 1e-8, atol 1e-9, and at the peers' rtol 1e-6.
 * python-control: ``nlsys`` plant + ``nlsys`` PID, ``interconnect``,
   ``input_output_response`` with RK45, rtol 1e-6, atol 1e-9.
 * SciPy: ``solve_ivp`` with LSODA, the same tolerances.

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from _support import column, run
 
-from edmsim import SystemParams
+from edmsim import EXPERIMENTS, SystemParams
 from edmsim.solver import layout as L
 from edmsim.solver.driver import pack
 from edmsim.solver.reference import solve_reference
@@ -89,14 +89,14 @@ def test_fast_solver_agrees_with_the_reference_within_its_tolerance(
         output_interval_s=INTERVAL_S,
     )
     ref = references[(experiment, model)]
-    assert not np.isnan(ref).any()
+    signals = EXPERIMENTS[experiment].signals
+    assert not np.isnan(ref[:, [L.SIGNAL_INDEX[s] for s in signals]]).any()
     away = ~_after_backlash_impacts(ref, params)
     assert away.mean() > 0.95
     positions = [
-        "motor_angle_rad",
-        "electrode_position_m",
-        "gap_m",
-        "measured_gap_voltage_v",
+        name
+        for name in ("motor_angle_rad", "electrode_position_m", "gap_m", "measured_gap_voltage_v")
+        if name in signals
     ]
     for name in positions:
         assert _relative_error(fast, ref, name) <= 10 * rtol, name

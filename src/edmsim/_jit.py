@@ -14,4 +14,4 @@ from functools import partial
 
 from numba import njit
 
-jit = partial(njit, cache=True, nogil=True, error_model="numpy", _nrt=False)
+jit = partial(njit, cache=True, nogil=True, error_model="numpy", _nrt=False, fastmath={"contract"})

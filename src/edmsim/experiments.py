@@ -58,6 +58,14 @@ class Experiment:
     velocity_unit: str
     csv_columns: tuple[str, ...]
 
+    @property
+    def signals(self) -> tuple[str, ...]:
+        """The signals a run of this experiment has (the process ones only with a workpiece)."""
+        names = tuple(name for name, _ in L.SIGNALS)
+        if "gap_m" in self.csv_columns:
+            return names
+        return tuple(n for n in names if n not in _PROCESS_COLUMNS)
+
 
 EXPERIMENTS: dict[str, Experiment] = {
     "open-loop": Experiment(
@@ -123,7 +131,7 @@ def simulate(
     run = run_kernel(pack(run_params, experiment), spec.duration_s(run_params), solver)
     if run.status != L.STATUS_OK:
         raise SimulationError(f"{experiment} ({model}) failed at the solver: {run.message}.")
-    signals = {name: run.out[:, k].copy() for k, (name, _) in enumerate(L.SIGNALS)}
+    signals = {name: run.out[:, L.SIGNAL_INDEX[name]].copy() for name in spec.signals}
     return SimulationResult(
         experiment=spec, model=model, params=run_params, solver=solver, signals=signals, stats=run.stats
     )

@@ -56,8 +56,9 @@ EDM process (eqs. 5-7)
     paper's "average gap voltage" implies an average, and without it each short circuit
     steps the measured voltage and kicks the derivative term.
 Solver
-    rtol 1e-7, atol 1e-9 (relative to the state scales): chosen; it costs about 2 % more
-    than 1e-6 on the closed-loop runs and is ten times more accurate (benchmarks/).
+    rtol 1e-8, atol 1e-9 (relative to the state scales): chosen; on the 0.2 s closed-loop
+    servo it costs about 10 % more than 1e-6 and is 20 times more accurate, more accurate
+    than SciPy's LSODA at 1e-6 (benchmarks/bench_peers.py).
 Experiments (section 3)
     start at 280 um: paper. Servo target 21.13 um: paper (the reference gap). Open-loop
     step 12 V: chosen, half the supply. Durations 0.1 s (open loop) and 0.5 s: chosen, long
@@ -163,5 +164,5 @@ def lee2016() -> SystemParams:
             initial_electrode_position_m=280e-6,
             servo_target_position_m=21.13e-6,
         ),
-        solver=SolverParams(rtol=1e-7, atol=1e-9, max_step_s=2e-4, output_interval_s=2e-5, max_steps=2_000_000),
+        solver=SolverParams(rtol=1e-8, atol=1e-9, max_step_s=2e-4, output_interval_s=2e-5, max_steps=2_000_000),
     )

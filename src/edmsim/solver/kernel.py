@@ -340,9 +340,14 @@ def sample_controller(t, x, mode, ctrl, p):
 
 @jit
 def signals(t, x, mode, ctrl, p, out, row):
-    """Row ``row`` of the output signals (layout.SIGNALS) from a state."""
+    """Row ``row`` of the output signals (layout.SIGNALS) from a state; the process signals
+    are NaN outside the EDM experiment (``simulate`` leaves them out there)."""
     u_cmd, _, e = drive(x, mode, ctrl, p)
-    gap, td, vg = process_state(x, mode, p)
+    if int(p[P_EXP]) == EXP_EDM:
+        gap, td, vg = process_state(x, mode, p)
+        vgm = measured_gap_voltage(x, mode, p)
+    else:  # no workpiece in this experiment: no process signals
+        gap, td, vg, vgm = math.nan, math.nan, math.nan, math.nan
     n = p[P_N]
     out[row, S_T] = t
     out[row, S_UCMD] = u_cmd
@@ -357,7 +362,7 @@ def signals(t, x, mode, ctrl, p, out, row):
     out[row, S_GAP] = gap
     out[row, S_TD] = td
     out[row, S_VG] = vg
-    out[row, S_VGM] = measured_gap_voltage(x, mode, p)
+    out[row, S_VGM] = vgm
     out[row, S_ERR] = e
     out[row, S_EIN] = x[X_EIN]
     out[row, S_ECU] = x[X_ECU]
@@ -501,21 +506,22 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats,
             break
         _dp_step(t, y, f0, h, mode, ctrl, p, k2, k3, k4, k5, k6, f1, tmp, y1, err)
         stats[ST_RHS] += 6
-        enorm = 0.0
+        sq = 0.0  # mean square of the scaled error estimate (RMS norm squared)
         for j in range(ns):
-            sc = atol[j] + rtol * max(abs(y[j]), abs(y1[j]))
-            enorm += (err[j] / sc) ** 2
-        enorm = math.sqrt(enorm / ns)
-        if not math.isfinite(enorm):
+            r = err[j] / (atol[j] + rtol * max(abs(y[j]), abs(y1[j])))
+            sq += r * r
+        sq /= ns
+        if not math.isfinite(sq):
             stats[ST_REJECTED] += 1
             h *= 0.1
             continue
-        if enorm > 1.0:
+        # step-size controller h_new = h * 0.9 * err^(-1/5), with err = sqrt(sq)
+        factor = 5.0 if sq == 0.0 else min(5.0, max(0.2, 0.9 * sq**-0.1))
+        if sq > 1.0:
             stats[ST_REJECTED] += 1
-            h *= max(0.2, 0.9 * enorm ** -0.2)
+            h *= factor
             continue
         stats[ST_STEPS] += 1
-        factor = 5.0 if enorm == 0.0 else min(5.0, max(0.2, 0.9 * enorm ** -0.2))
         # events inside the step: the earliest guard crossing wins
         guards(y1, mode, ctrl, p, g_end)
         k_ev = -1
