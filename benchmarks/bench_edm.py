@@ -3,7 +3,7 @@ compile cache across processes.
 
 Side by side in one run:
 
-* ``edmsim.simulate(lee2016(), "edm")``: the whole call, with 20 001 output rows (10 us);
+* ``edmsim.simulate``: the whole call, with the preset's output rows (every 20 us);
 * the compiled kernel alone with 0.1 ms output;
 * SciPy ``solve_ivp`` (DOP853, the same rtol and atol) with event location on the same
   compiled right-hand side and guards (edmsim's reference path).
@@ -43,12 +43,15 @@ def median_time(fn: Callable[[], object], repeats: int) -> float:
 
 
 def main() -> None:
-    params = edmsim.lee2016()
+    params = edmsim.lee2016().with_values({"experiment.edm_duration_s": 0.2})
     p = pack(params, "edm")
     coarse = params.solver.replace(output_interval_s=1e-4)
     duration = params.experiment.edm_duration_s
     rows = [
-        ("edmsim.simulate (10 us output)", median_time(lambda: edmsim.simulate(params, "edm"), 20)),
+        (
+            f"edmsim.simulate ({params.solver.output_interval_s * 1e6:g} us output)",
+            median_time(lambda: edmsim.simulate(params, "edm"), 20),
+        ),
         ("edmsim kernel (0.1 ms output)", median_time(lambda: run_kernel(p, duration, coarse), 20)),
         (
             "SciPy DOP853 + events, same RHS",
