@@ -36,7 +36,10 @@ def parse_config(doc: dict[str, Any], source: str = "config") -> SystemParams:
     preset = doc.pop("preset", "lee2016")
     if not isinstance(preset, str):
         raise ParameterError(f"{source}: preset = {preset!r} has the wrong type: expected a preset name such as 'lee2016'.")
-    base = get_preset(preset)
+    try:
+        base = get_preset(preset)
+    except ParameterError as err:
+        raise ParameterError(f"{source}: {err}") from None
     blocks = {}
     for section, values in doc.items():
         if section not in BLOCKS:

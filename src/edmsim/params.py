@@ -19,6 +19,8 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from .blocks.process import gap_voltage_v
+
 __all__ = [
     "ParameterError",
     "MotorParams",
@@ -252,6 +254,16 @@ class ProcessParams(_Block):
                 f"process.arc_voltage_v = {self.arc_voltage_v!r} is not allowed: it must be "
                 f"< process.open_circuit_voltage_v ({self.open_circuit_voltage_v!r})."
             )
+        reference_v = gap_voltage_v(
+            self.reference_ignition_delay_s, self.open_circuit_voltage_v, self.arc_voltage_v,
+            self.pulse_on_time_s, self.pulse_off_time_s,
+        )
+        if self.short_circuit_voltage_v >= reference_v:
+            raise ParameterError(
+                f"process.short_circuit_voltage_v = {self.short_circuit_voltage_v!r} is not allowed: it must be "
+                f"below the reference gap voltage ({reference_v:.4g} V), or a short circuit would drive the "
+                "electrode further into the workpiece."
+            )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -279,7 +291,11 @@ class SolverParams(_Block):
     atol: float = _num(gt=0, le=0.1)
     max_step_s: float = _num(gt=0)
     output_interval_s: float = _num(gt=0)
-    max_steps: float = _num(ge=1)
+    max_steps: float = _num(ge=1, le=1e12)
+
+    def _check(self) -> None:
+        if self.max_steps != int(self.max_steps):
+            raise ParameterError(f"solver.max_steps = {self.max_steps!r} is not allowed: it must be a whole number.")
 
 
 BLOCKS: dict[str, type[_Block]] = {
@@ -320,6 +336,15 @@ class SystemParams:
         for name, cls in BLOCKS.items():
             if not isinstance(getattr(self, name), cls):
                 raise ParameterError(f"{name} = {getattr(self, name)!r} has the wrong type: expected {cls.__name__}.")
+        interval = self.solver.output_interval_s
+        for name in ("open_loop_duration_s", "servo_duration_s", "edm_duration_s"):
+            duration = getattr(self.experiment, name)
+            rows = duration / interval
+            if rows < 1.0 or abs(rows - round(rows)) > 1e-6 * rows or rows > 1e7:
+                raise ParameterError(
+                    f"experiment.{name} = {duration!r} is not allowed with solver.output_interval_s = {interval!r}: "
+                    "it must be a whole multiple of the output interval, with 1 to 10 million rows."
+                )
         if self.experiment.servo_target_position_m >= self.experiment.initial_electrode_position_m:
             raise ParameterError(
                 f"experiment.servo_target_position_m = {self.experiment.servo_target_position_m!r} is not allowed: "

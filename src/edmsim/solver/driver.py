@@ -43,7 +43,6 @@ def pack(params: SystemParams, experiment: str) -> np.ndarray:
     p[L.P_JM], p[L.P_BM] = m.rotor_inertia_kg_m2, m.viscous_friction_nm_s_per_rad
     coulomb = fr.coulomb_torque_nm if fr.enabled else 0.0
     breakaway = (fr.breakaway_torque_nm if fr.stiction_enabled else fr.coulomb_torque_nm) if fr.enabled else 0.0
-    p[L.P_FRIC_ON] = float(fr.enabled and breakaway > 0.0)
     p[L.P_TC], p[L.P_TS] = coulomb, breakaway
     p[L.P_STRIBECK_ON] = float(fr.stiction_enabled and fr.stribeck_enabled)
     p[L.P_WS] = fr.stribeck_velocity_rad_s

@@ -84,12 +84,14 @@ def measured_gap_voltage(x, mode, p):
 
 @jit
 def limit(u, p):
+    """The amplifier (and controller output) limit, when saturation is on."""
     return saturation(u, p[P_VLIM]) if p[P_SAT_ON] > 0.5 else u
 
 
 @jit
 def drive(x, mode, ctrl, p):
-    """Controller output ``(limited command, unlimited PID sum, error)``; eq. (4) corrected.
+    """Controller output ``(limited command, unlimited PID sum, error)``; eq. (4) corrected
+    (a sampled controller returns its held, already limited output for both).
 
     Continuous PID with a first-order derivative filter:
     ``u = Kp e + I + Kd (e - x_f) / T_f``, ``dx_f/dt = (e - x_f) / T_f``.
@@ -135,11 +137,6 @@ def contact_torque(x, mode, p):
 def load_inertia(p):
     """Inertia at the screw: ``J_screw + m (p / 2 pi)^2``."""
     return p[P_JS] + p[P_MASS] * p[P_R] * p[P_R]
-
-
-@jit
-def breakaway_torque(p):
-    return p[P_TS]
 
 
 @jit
@@ -225,7 +222,7 @@ def guards(x, mode, ctrl, p, g):
     elif fm == FR_NEG:
         g[G_FRICTION] = -x[X_WM]
     elif fm == FR_STUCK and not (rigid and blocked):
-        g[G_FRICTION] = breakaway_torque(p) - abs(applied_motor_torque(x, mode, p))
+        g[G_FRICTION] = p[P_TS] - abs(applied_motor_torque(x, mode, p))
     if not rigid:
         phi = x[X_THM] / p[P_N] - x[X_THS]
         bm = mode[M_BACKLASH]
@@ -241,12 +238,15 @@ def guards(x, mode, ctrl, p, g):
     elif blocked:
         g[G_STOP] = p[P_KT] * x[X_I] if rigid else contact_torque(x, mode, p)[0]
     if p[P_SAT_ON] > 0.5 and p[P_TSAMP] == 0.0 and int(p[P_EXP]) != EXP_OPEN_LOOP:
-        margin = p[P_VLIM] - abs(drive(x, mode, ctrl, p)[1])
-        g[G_INTEGRATOR] = margin if mode[M_INTEGRATOR] == IN_RUN else -margin
+        # clamp: hold while the output is at its limit and integrating would push it further
+        _, u, e = drive(x, mode, ctrl, p)
+        running = max(p[P_VLIM] - abs(u), -e * u)
+        g[G_INTEGRATOR] = running if mode[M_INTEGRATOR] == IN_RUN else -running
 
 
 @jit
 def kinetic_energy(x, mode, p):
+    """Kinetic energy of motor, screw and ram (one rigid body without backlash)."""
     if mode[M_BACKLASH] == BL_RIGID:
         jeq = p[P_JM] + load_inertia(p) / (p[P_N] * p[P_N])
         return 0.5 * jeq * x[X_WM] ** 2
@@ -285,7 +285,7 @@ def transition(k, x, mode, p):
         if fm == FR_POS or fm == FR_NEG:
             _stop_shaft(x, mode, p, True, False)
             ta = applied_motor_torque(x, mode, p)
-            if abs(ta) <= breakaway_torque(p):
+            if abs(ta) <= p[P_TS]:
                 mode[M_FRICTION] = FR_STUCK
             else:
                 mode[M_FRICTION] = FR_POS if ta > 0.0 else FR_NEG
@@ -310,7 +310,8 @@ def transition(k, x, mode, p):
 
 @jit
 def settle_modes(x, mode, ctrl, p, g, skip):
-    """Apply every transition whose guard is already violated (other than ``skip``)."""
+    """Apply every transition whose guard is already violated (other than ``skip``);
+    False if the modes still disagree with the state after 8 transitions."""
     for _ in range(8):
         guards(x, mode, ctrl, p, g)
         changed = False
@@ -320,7 +321,8 @@ def settle_modes(x, mode, ctrl, p, g, skip):
                 changed = True
                 break
         if not changed:
-            return
+            return True
+    return False
 
 
 @jit
@@ -333,7 +335,7 @@ def sample_controller(t, x, mode, ctrl, p):
     ctrl[C_U] = limit(u, p)
     ctrl[C_DER] = der
     ctrl[C_EPREV] = e
-    if ctrl[C_U] == u:  # clamping anti-windup: integrate only while not limited
+    if ctrl[C_U] == u or e * u < 0.0:  # clamping: hold while limited and pushing further
         ctrl[C_INT] += ts * p[P_KI] * e
     ctrl[C_NEXT] = t + ts
 
@@ -345,6 +347,8 @@ def signals(t, x, mode, ctrl, p, out, row):
     u_cmd, _, e = drive(x, mode, ctrl, p)
     if int(p[P_EXP]) == EXP_EDM:
         gap, td, vg = process_state(x, mode, p)
+        if mode[M_STOP] == ST_BLOCKED:
+            gap = 0.0  # on the workpiece (the interpolant can be off by an ulp)
         vgm = measured_gap_voltage(x, mode, p)
     else:  # no workpiece in this experiment: no process signals
         gap, td, vg, vgm = math.nan, math.nan, math.nan, math.nan
@@ -386,7 +390,8 @@ def signals(t, x, mode, ctrl, p, out, row):
 @jit
 def initialise(y, mode, ctrl, p, g):
     """Modes and controller memory at t = 0: a shaft at rest with dry friction starts stuck,
-    the gear in the middle of its backlash, the integrator running unless already limited."""
+    the gear in the middle of its backlash, the integrator running unless already limited.
+    False if the modes cannot be made consistent with the state."""
     if p[P_TS] > 0.0:
         mode[M_FRICTION] = FR_STUCK if y[X_WM] == 0.0 else (FR_POS if y[X_WM] > 0.0 else FR_NEG)
     mode[M_BACKLASH] = BL_GAP if p[P_BL_ON] > 0.5 else BL_RIGID
@@ -396,7 +401,7 @@ def initialise(y, mode, ctrl, p, g):
         sample_controller(0.0, y, mode, ctrl, p)
     else:
         ctrl[C_NEXT] = np.inf
-    settle_modes(y, mode, ctrl, p, g, -1)
+    return settle_modes(y, mode, ctrl, p, g, -1)
 
 
 # --- integrator ---------------------------------------------------------------------------------
@@ -478,7 +483,8 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats,
     f1, tmp, y1, err, yi = work[7], work[8], work[9], work[10], work[11]
     g_end, g_tmp = g[0], g[1]
 
-    initialise(y, mode, ctrl, p, g_tmp)
+    if not initialise(y, mode, ctrl, p, g_tmp):
+        return STATUS_TOO_MANY_EVENTS
     t = 0.0
     signals(t, y, mode, ctrl, p, out, 0)
     k_out = 1
@@ -501,7 +507,7 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats,
         if t + h >= t_stop * (1.0 - 1e-13):
             h = t_stop - t
             hit = True
-        if h <= 1e-15 * max(1.0, t):
+        if h <= 1e-15 * max(1.0, t) and not hit:
             status = STATUS_STEP_TOO_SMALL
             break
         _dp_step(t, y, f0, h, mode, ctrl, p, k2, k3, k4, k5, k6, f1, tmp, y1, err)
@@ -565,7 +571,9 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats,
         if k_ev >= 0:
             stats[ST_EVENTS] += 1
             transition(k_ev, y, mode, p)
-            settle_modes(y, mode, ctrl, p, g_tmp, k_ev)
+            if not settle_modes(y, mode, ctrl, p, g_tmp, k_ev):
+                status = STATUS_TOO_MANY_EVENTS
+                break
             recompute = True
         if t >= ctrl[C_NEXT] * (1.0 - 1e-13):
             sample_controller(t, y, mode, ctrl, p)

@@ -9,7 +9,7 @@ from __future__ import annotations
 # --- parameter vector ---------------------------------------------------------------------
 (
     P_RA, P_LA, P_KT, P_KE, P_JM, P_BM,
-    P_FRIC_ON, P_TC, P_TS, P_STRIBECK_ON, P_WS,
+    P_TC, P_TS, P_STRIBECK_ON, P_WS,
     P_DZ_ON, P_DZ, P_SAT_ON, P_VLIM,
     P_BL_ON, P_BL_B, P_BL_K, P_BL_C,
     P_N, P_JS, P_BS, P_R, P_MASS,
@@ -18,7 +18,7 @@ from __future__ import annotations
     P_BDC, P_BDE, P_VREF, P_KC, P_FS_FIXED, P_TVG,
     P_EXP, P_USTEP, P_Z0, P_ZREF,
     N_PARAMS,
-) = range(49)
+) = range(48)
 
 # experiments
 EXP_OPEN_LOOP, EXP_SERVO, EXP_EDM = 0, 1, 2
