@@ -18,7 +18,7 @@ import tomli_w
 from .params import BLOCKS, ParameterError, SystemParams
 from .presets import get_preset
 
-__all__ = ["load_config", "parse_config", "to_toml"]
+__all__ = ["load_config", "parse_config", "read_toml", "to_toml"]
 
 _HEADER = "# edmsim parameter set: SI units, the unit is in each name. Edit and run with\n# edmsim simulate --config FILE.toml --experiment edm --model nonlinear --out DIR\n"
 
@@ -63,9 +63,8 @@ def parse_config(doc: dict[str, Any], source: str = "config") -> SystemParams:
         raise ParameterError(f"{source}: {err}") from None
 
 
-def load_config(path: str | Path) -> SystemParams:
-    """Read a TOML parameter file; every error is one :class:`ParameterError` sentence."""
-    path = Path(path)
+def read_toml(path: Path) -> tuple[str, dict[str, Any]]:
+    """The text and parsed document of a TOML file; every error is one sentence."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
@@ -73,7 +72,12 @@ def load_config(path: str | Path) -> SystemParams:
     except UnicodeDecodeError as err:
         raise ParameterError(f"{path}: not valid TOML (TOML files are UTF-8; byte {err.start} is not).") from None
     try:
-        doc = tomllib.loads(text)
+        return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ParameterError(f"{path}: not valid TOML ({err}).") from None
-    return parse_config(doc, str(path))
+
+
+def load_config(path: str | Path) -> SystemParams:
+    """Read a TOML parameter file; every error is one :class:`ParameterError` sentence."""
+    path = Path(path)
+    return parse_config(read_toml(path)[1], str(path))

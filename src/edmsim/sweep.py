@@ -25,8 +25,8 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import sys
-import tomllib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 
 from .batch import STATS_COLUMNS, simulate_batch
-from .config import load_config
+from .config import load_config, read_toml
 from .experiments import EXPERIMENTS, Model
 from .metrics import metric_names
 from .params import BLOCKS, ParameterError, SystemParams
@@ -68,6 +68,10 @@ def _number(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
         raise ParameterError(f"{name} = {value!r} is not allowed: it must be a finite number.")
     return float(value)
+
+
+MAX_VARIANTS = 10**9
+"""The largest sweep: variant indices, chunk files and the NetCDF stay manageable."""
 
 
 def _integer(name: str, value: Any, minimum: int) -> int:
@@ -205,13 +209,13 @@ class SweepSpec:
     plot_metric: str = "settling_time_s"
 
     def __post_init__(self) -> None:
-        if self.experiment not in EXPERIMENTS:
+        if not isinstance(self.experiment, str) or self.experiment not in EXPERIMENTS:
             raise ParameterError(
                 f"sweep.experiment = {self.experiment!r} is unknown: choose one of {', '.join(map(repr, EXPERIMENTS))}."
             )
-        if self.model not in _MODELS:
+        if not isinstance(self.model, str) or self.model not in _MODELS:
             raise ParameterError(f"sweep.model = {self.model!r} is unknown: choose 'linear' or 'nonlinear'.")
-        if self.method not in METHODS:
+        if not isinstance(self.method, str) or self.method not in METHODS:
             raise ParameterError(
                 f"sweep.method = {self.method!r} is unknown: choose one of {', '.join(map(repr, METHODS))}."
             )
@@ -254,6 +258,11 @@ class SweepSpec:
                 )
             _integer("sweep.seed", self.seed, 0)
         _integer("sweep.chunk_size", self.chunk_size, 1)
+        if self.n_variants > MAX_VARIANTS:
+            raise ParameterError(
+                f"the sweep has {self.n_variants} variants, which is not allowed: at most {MAX_VARIANTS:.0e} "
+                "(split it into several sweeps)."
+            )
         numeric = [m for m in self.metric_columns if m != "limit_cycle"]
         if self.plot_metric not in numeric:
             raise ParameterError(
@@ -298,7 +307,7 @@ class SweepSpec:
 
     @property
     def n_variants(self) -> int:
-        return int(np.prod(self.shape, dtype=np.int64))
+        return math.prod(self.shape)
 
     @property
     def n_chunks(self) -> int:
@@ -491,14 +500,7 @@ def parse_sweep_spec(doc: dict[str, Any], source: str = "sweep spec", root: Path
 
 
 def _read_spec(path: Path) -> tuple[str, SweepSpec]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ParameterError(f"{path}: cannot read the file ({err.strerror}).") from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ParameterError(f"{path}: not valid TOML ({err}).") from None
+    text, doc = read_toml(path)
     return text, parse_sweep_spec(doc, str(path), path.parent)
 
 
