@@ -22,7 +22,7 @@ from .solver.driver import initial_state, pack
 
 __all__ = ["simulate_batch", "STATS_COLUMNS"]
 
-STATS_COLUMNS = ("steps", "rejected_steps", "rhs_evaluations", "events")
+STATS_COLUMNS = L.STATS_NAMES
 
 
 def simulate_batch(

@@ -7,7 +7,6 @@ sentence on stderr, ``Error: ...``, and a non-zero exit status, never a tracebac
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +22,7 @@ from .params import ParameterError, SystemParams
 from .plotting import plot_signal, save_figure
 from .presets import PRESETS, get_preset
 from .report import MODELS, build_report, findings, format_metric
-from .result import SimulationError, SimulationResult, write_atomic
+from .result import SimulationError, SimulationResult, write_atomic, write_json
 from .units import display
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -114,20 +113,6 @@ def _load(config: Path | None, preset: str | None) -> tuple[SystemParams, str]:
     return get_preset(name), f"the `{name}` preset"
 
 
-def _json_safe(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by ``None`` (JSON has no NaN)."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def _write_json(path: Path, doc: dict[str, Any]) -> None:
-    text = json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n"
-    write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
-
 def _read_metrics(path: Path) -> dict[str, Any]:
     """An existing metrics.json (experiment -> model -> metrics), or an empty one."""
     try:
@@ -212,7 +197,7 @@ def simulate(config: Path | None, preset: str | None, experiment: str, model: Mo
     doc = _read_metrics(metrics_path)
     by_model = doc.get(experiment)
     doc[experiment] = {**(by_model if isinstance(by_model, dict) else {}), model: result.metrics}
-    _write_json(metrics_path, doc)
+    write_json(metrics_path, doc)
     figure = save_figure(result.plot(), out / f"{stem}.png")
     click.echo(_summary(result))
     click.echo(f"Wrote {trace}, {metrics_path} and {figure}.")
@@ -236,7 +221,7 @@ def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
     for fig in _FIGURES:
         save_figure(_plot_figure(fig, results[fig.experiment], system), out / fig.filename)
         captions[fig.title(system)] = fig.filename
-    _write_json(out / "metrics.json", {e: {m: r.metrics for m, r in by.items()} for e, by in results.items()})
+    write_json(out / "metrics.json", {e: {m: r.metrics for m, r in by.items()} for e, by in results.items()})
     _write_text(out / "report.md", build_report(results, source, captions))
     for finding in findings(results):
         click.echo(f"{finding.verdict:<15} {finding.claim}")

@@ -8,7 +8,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-import numpy as np
 
 from .experiments import Model
 from .result import SimulationResult
@@ -105,14 +104,6 @@ def _steady_state(results: Results, experiment: str, model: str) -> tuple[float,
     return error, fraction, f"{model} {format_metric(key, res.metrics[key])} ({100 * fraction:.2g} % of the travel)"
 
 
-def _past_reference(res: SimulationResult) -> float:
-    """How far the tracked signal goes beyond the reference, in its SI unit (0 if never)."""
-    spec = res.experiment
-    initial, reference = spec.initial(res.params), spec.reference(res.params)
-    direction = np.sign(reference - initial)
-    return max(0.0, float(np.max(direction * (res[spec.tracked] - reference))))
-
-
 def _open_loop(results: Results) -> list[Finding]:
     ratio, text = _compare(results, "open-loop", "peak_velocity_rad_s")
     lower = ratio is not None and ratio < 1.0 - SAME_TOLERANCE
@@ -172,7 +163,7 @@ def _edm(results: Results) -> list[Finding]:
     _, text = _compare(results, "edm", "overshoot_pct")
     lin_os, nl_os = _pair(results, "edm", "overshoot_pct")
     lower = lin_os is not None and nl_os is not None and nl_os < lin_os * (1.0 - SAME_TOLERANCE)
-    past = {m: _past_reference(results["edm"][m]) for m in MODELS}
+    past = {m: results["edm"][m].metrics["past_reference_m"] for m in MODELS}
     overshoot = Finding(
         "EDM (Fig. 12): the nonlinear run has a lower overshoot.",
         "reproduced" if lower else "not reproduced",

@@ -3,6 +3,8 @@ statistics, metrics, ``to_pandas()``, ``to_csv()`` and ``plot()``."""
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -21,7 +23,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from .experiments import Experiment
 
-__all__ = ["SimulationResult", "SimulationError", "write_atomic"]
+__all__ = ["SimulationResult", "SimulationError", "write_atomic", "write_json"]
 
 
 class SimulationError(RuntimeError):
@@ -45,6 +47,23 @@ def write_atomic(path: Path, write: Any) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by ``None`` (JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: Path, doc: Any) -> None:
+    """Write ``doc`` as JSON (non-finite numbers as null), atomically."""
+    text = json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n"
+    write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 @dataclass(frozen=True, eq=False)

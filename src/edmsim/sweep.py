@@ -42,7 +42,7 @@ from .experiments import EXPERIMENTS, Model
 from .metrics import metric_names
 from .params import BLOCKS, ParameterError, SystemParams
 from .presets import get_preset
-from .result import write_atomic
+from .result import write_atomic, write_json
 
 __all__ = [
     "GridAxis",
@@ -587,11 +587,6 @@ def _run_on_cluster(spec: SweepSpec, todo: Sequence[int], scheduler: str) -> Ite
             future.release()
 
 
-def _write_json(path: Path, doc: dict[str, Any]) -> None:
-    text = json.dumps(doc, indent=1) + "\n"
-    write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
-
 def _manifest(spec: SweepSpec, finished: Iterable[int], complete: bool) -> dict[str, Any]:
     return {
         "format": _FORMAT,
@@ -739,7 +734,7 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, scheduler: str | None 
     spec_text, spec = _read_spec(spec_path)
     out.mkdir(parents=True, exist_ok=True)
     finished = _prepare_output(out, spec, spec_text)
-    _write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
+    write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
     todo = [k for k in range(spec.n_chunks) if k not in finished]
     done_variants = sum(len(spec.chunk_range(k)) for k in finished)
     runs = _run_local(spec, todo) if scheduler is None else _run_on_cluster(spec, todo, scheduler)
@@ -754,10 +749,10 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, scheduler: str | None 
         for index, table in runs:
             _write_chunk(chunk_path(out, index), table)
             finished.add(index)
-            _write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
+            write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
             bar.update(len(table))
     _write_table(out, spec)
     _write_dataset(out, spec)
     _write_figure(out, spec)
-    _write_json(out / "manifest.json", _manifest(spec, finished, complete=True))
+    write_json(out / "manifest.json", _manifest(spec, finished, complete=True))
     return out

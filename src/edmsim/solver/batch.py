@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..metrics import N_METRICS, step_metrics_kernel
-from .kernel import N_WORK, integrate
+from .kernel import N_WORK, integrate, output_rows
 from .layout import N_CTRL, N_GUARDS, N_MODES, N_SIGNALS, N_STATES, S_T, STATUS_OK
 
 __all__ = ["integrate_batch"]
@@ -24,7 +24,7 @@ def integrate_batch(
     """Run variant ``v`` (row ``p[v]``, start ``x0[v]``, duration ``t_end[v]``) and fill
     ``metrics[v]`` (N_METRICS), ``stats[v]`` (N_STATS) and ``status[v]``."""
     for v in prange(p.shape[0]):
-        n_out = int(math.floor(t_end[v] / dt_out + 1e-9)) + 1
+        n_out = output_rows(t_end[v], dt_out)
         out = np.full((n_out, N_SIGNALS), np.nan)
         work = np.zeros((N_WORK, N_STATES))
         mode = np.zeros(N_MODES, dtype=np.int64)

@@ -10,7 +10,7 @@ import numpy as np
 from ..blocks.process import gap_for_ignition_delay_m, gap_voltage_v
 from ..params import SolverParams, SystemParams
 from . import layout as L
-from .kernel import N_WORK, integrate
+from .kernel import N_WORK, integrate, output_rows
 
 __all__ = ["EXPERIMENTS", "KernelRun", "pack", "initial_state", "run_kernel", "reference_gap_m", "reference_voltage_v"]
 
@@ -98,8 +98,7 @@ class KernelRun:
 def run_kernel(p: np.ndarray, duration_s: float, solver: SolverParams) -> KernelRun:
     """Run the compiled integrator on a packed parameter vector."""
     atol = solver.atol * np.asarray(L.STATE_SCALES)
-    n_out = int(np.floor(duration_s / solver.output_interval_s + 1e-9)) + 1
-    out = np.full((n_out, L.N_SIGNALS), np.nan)
+    out = np.full((output_rows(duration_s, solver.output_interval_s), L.N_SIGNALS), np.nan)
     stats = np.zeros(L.N_STATS, dtype=np.int64)
     work = np.zeros((N_WORK, L.N_STATES))
     mode = np.zeros(L.N_MODES, dtype=np.int64)
@@ -107,5 +106,4 @@ def run_kernel(p: np.ndarray, duration_s: float, solver: SolverParams) -> Kernel
         p, initial_state(p), duration_s, solver.output_interval_s, solver.rtol, atol, solver.max_step_s,
         int(solver.max_steps), out, stats, work, mode, np.zeros(L.N_CTRL), np.zeros((2, L.N_GUARDS)),
     )
-    names = ("steps", "rejected_steps", "rhs_evaluations", "events")
-    return KernelRun(out, work[0].copy(), mode, dict(zip(names, (int(s) for s in stats))), int(status))
+    return KernelRun(out, work[0].copy(), mode, dict(zip(L.STATS_NAMES, (int(s) for s in stats))), int(status))

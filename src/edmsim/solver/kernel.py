@@ -22,7 +22,7 @@ from ..blocks.process import gap_voltage_v, ignition_delay_s, removal_rate_m3_s,
 from .layout import (
     BL_GAP, BL_NEG, BL_POS, BL_RIGID, C_DER, C_EPREV, C_INT, C_NEXT, C_U, EXP_EDM, EXP_OPEN_LOOP, EXP_SERVO,
     FR_FREE, FR_NEG, FR_POS, FR_STUCK, G_BACKLASH_NEG, G_BACKLASH_POS, G_FRICTION, G_INTEGRATOR, G_STOP, IN_HOLD, IN_RUN, M_BACKLASH,
-    M_FRICTION, M_INTEGRATOR, M_STOP, N_CTRL, N_GUARDS, N_MODES, N_SIGNALS, N_STATES, N_STATS, P_ALPHA, P_AREA, P_BDC, P_BDE,
+    M_FRICTION, M_INTEGRATOR, M_STOP, N_GUARDS, N_STATES, P_ALPHA, P_AREA, P_BDC, P_BDE,
     P_BL_B, P_BL_C, P_BL_ON, P_BL_K, P_BM, P_BS, P_CREM, P_DZ, P_DZ_ON, P_EXP, P_FS_FIXED, P_IGAP, P_JM, P_JS, P_KC, P_KD,
     P_KE, P_KI, P_KP, P_KT, P_LA, P_MASS, P_N, P_R, P_RA, P_SAT_ON, P_STRIBECK_ON, P_TC, P_TF, P_TOFF, P_TON,
     P_TS, P_TSAMP, P_TVG, P_USTEP, P_VARC, P_VLIM, P_VMAX, P_VREF, P_VSHORT, P_WS, P_Z0, P_ZREF, S_BMODE, S_ECT,
@@ -463,6 +463,12 @@ def _locate(k, y0, f0, y1, f1, h, mode, ctrl, p, tmp, g):
         if (hi - lo) * h < 1e-15:
             break
     return hi
+
+
+@jit
+def output_rows(duration_s, interval_s):
+    """Rows of output for a run: one every ``interval_s`` from 0 to ``duration_s``."""
+    return int(math.floor(duration_s / interval_s + 1e-9)) + 1
 
 
 @jit

@@ -96,6 +96,7 @@ SIGNALS: tuple[tuple[str, str], ...] = (
 
 # --- solver statistics and status -----------------------------------------------------------
 ST_STEPS, ST_REJECTED, ST_RHS, ST_EVENTS, N_STATS = 0, 1, 2, 3, 4
+STATS_NAMES = ("steps", "rejected_steps", "rhs_evaluations", "events")
 STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL, STATUS_NOT_FINITE, STATUS_TOO_MANY_EVENTS = 0, 1, 2, 3, 4
 STATUS_MESSAGES = {
     STATUS_OK: "success",

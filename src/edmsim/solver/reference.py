@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 from . import layout as L
 from .driver import initial_state
-from .kernel import guards, initialise, rhs, sample_controller, settle_modes, signals, transition
+from .kernel import guards, initialise, output_rows, rhs, sample_controller, settle_modes, signals, transition
 
 __all__ = ["solve_reference"]
 
@@ -30,7 +30,7 @@ def solve_reference(
     ctrl = np.zeros(L.N_CTRL)
     g = np.empty(L.N_GUARDS)
     initialise(y, mode, ctrl, p, g)
-    n_out = int(np.floor(duration_s / output_interval_s + 1e-9)) + 1
+    n_out = output_rows(duration_s, output_interval_s)
     times = np.arange(n_out) * output_interval_s
     out = np.full((n_out, L.N_SIGNALS), np.nan)
     atol_vec = atol * np.asarray(L.STATE_SCALES)
