@@ -29,7 +29,12 @@ Backlash (Fig. 6b)
     half width 1.75e-3 rad at the screw (0.2 deg and 2.8 um of electrode travel in total):
     chosen, typical of a commercial spur gear pair. Contact stiffness 1e3 N m/rad: chosen,
     a gear-mesh resonance near 1.2 kHz. Damping 0.4 N m s/rad: chosen, a damping ratio of
-    about 0.05 of that resonance.
+    about 1.5 of that mesh mode (reduced inertia 1.7e-5 kg m^2): a well-damped mesh, so each
+    run has only a few tooth impacts. Published mesh damping ratios are lower (a few
+    percent to about 0.2): with c = 0.013 (ratio 0.05) the gear rattles, with about a
+    thousand impacts in 0.5 s, and the nonlinear steady-state errors change (servo
+    -0.6 um instead of +3.1 um, EDM -2.2 um instead of -5.7 um). Sweep
+    ``backlash.contact_damping_nm_s_per_rad`` to study it.
 Drivetrain (section 2.2.2, Fig. 6a)
     gear ratio 10, lead 5 mm: chosen, a 5 mm ball screw with a 10:1 reduction gives
     70 mm/s at no-load speed, the tens of mm/s of real EDM axes (MODEL.md).
