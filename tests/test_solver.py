@@ -611,3 +611,28 @@ def test_step_budget_exhaustion_is_reported_as_a_status(preset: SystemParams) ->
     )
     assert out.status == L.STATUS_MAX_STEPS
     assert "max_steps" in out.message
+
+
+# --- the integrator clamp is sign-aware ------------------------------------------------------------
+@pytest.mark.parametrize("error_m, held", [(+1e-6, True), (-1e-6, False)])
+def test_integrator_holds_only_while_integrating_would_push_further_into_the_limit(
+    preset: SystemParams, error_m: float, held: bool
+) -> None:
+    """Output at +Vlim: a positive error would wind the integrator further (hold); a negative
+    error unwinds it, so the integrator must run even though the output is still limited."""
+    from edmsim.solver.kernel import guards, rhs, settle_modes
+
+    p = pack(preset, "servo")
+    x = driver.initial_state(p)
+    x[L.X_THS] = (p[L.P_Z0] - p[L.P_ZREF] - error_m) / p[L.P_R]  # e = z - z_ref = error_m
+    x[L.X_DF] = error_m  # no derivative action
+    x[L.X_INT] = 2.0 * preset.saturation.voltage_limit_v  # far beyond the limit
+    mode = np.array([L.FR_STUCK, L.BL_GAP, L.ST_NONE, L.IN_RUN], dtype=np.int64)
+    ctrl, g, dx = np.zeros(L.N_CTRL), np.zeros(L.N_GUARDS), np.zeros(L.N_STATES)
+    assert settle_modes(x, mode, ctrl, p, g, -1)
+    assert (mode[L.M_INTEGRATOR] == L.IN_HOLD) == held
+    rhs(0.0, x, mode, ctrl, p, dx)
+    expected = 0.0 if held else preset.controller.ki_v_per_m_s * error_m
+    assert dx[L.X_INT] == pytest.approx(expected, rel=1e-12, abs=0.0)
+    guards(x, mode, ctrl, p, g)
+    assert g[L.G_INTEGRATOR] > 0.0  # the mode it settled in is consistent
