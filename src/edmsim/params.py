@@ -88,11 +88,14 @@ class _Block:
                 continue
             if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
                 raise ParameterError(f"{name} = {value!r} has the wrong type: expected {_describe(meta)}.")
+            whole = f.type in ("int", int)
             try:
                 value = float(value)
             except OverflowError:  # an integer beyond the float range
                 value = math.inf
-            object.__setattr__(self, f.name, value)
+            if whole and math.isfinite(value) and value != int(value):
+                raise ParameterError(f"{name} = {value!r} is not allowed: it must be a whole number.")
+            object.__setattr__(self, f.name, int(value) if whole and math.isfinite(value) else value)
             ok = math.isfinite(value)
             ok = ok and (meta.get("gt") is None or value > meta["gt"])
             ok = ok and (meta.get("ge") is None or value >= meta["ge"])
@@ -291,11 +294,7 @@ class SolverParams(_Block):
     atol: float = _num(gt=0, le=0.1)
     max_step_s: float = _num(gt=0)
     output_interval_s: float = _num(gt=0)
-    max_steps: float = _num(ge=1, le=1e12)
-
-    def _check(self) -> None:
-        if self.max_steps != int(self.max_steps):
-            raise ParameterError(f"solver.max_steps = {self.max_steps!r} is not allowed: it must be a whole number.")
+    max_steps: int = _num(ge=1, le=1e12)
 
 
 BLOCKS: dict[str, type[_Block]] = {

@@ -67,7 +67,7 @@ def plot_tracked(results: Sequence[SimulationResult], ax: Axes | None = None, **
     """The experiment's tracked signal (speed, position or gap) with its reference."""
     spec = results[0].experiment
     ax = plot_signal(results, spec.tracked, ax, reference=spec.reference(results[0].params), **kwargs)
-    ax.set_title(f"{spec.title} ({spec.figure} of Lee et al. 2016)")
+    ax.set_title(f"{spec.title}\n({spec.figure} of Lee et al. 2016)")
     return ax
 
 

@@ -247,7 +247,7 @@ counts as error. Time to reference is the first time the reference is reached ("
 is not). IAE and ITAE integrate |signal − reference|."""
 
 _UNKNOWN_PARAMETERS = (
-    "The paper's parameter tables did not survive (MODEL.md, \"What is not known\"), so these values "
+    "The paper's parameter tables did not survive (docs/MODEL.md, \"What is not known\"), so these values "
     "are chosen, not the paper's; the numbers above are what they give."
 )
 
