@@ -116,3 +116,17 @@ def test_constant_error_gives_iae_error_times_duration() -> None:
     # |e| = 1 over the first interval's start, 0.1 afterwards (trapezoid)
     assert m["iae_m_s"] == pytest.approx(0.1 * 1.0 + 0.5 * 0.9 * 0.01, rel=1e-12)
     assert m["steady_state_error_m"] == pytest.approx(-0.1)
+
+
+def test_short_circuit_time_is_the_time_spent_on_the_workpiece() -> None:
+    """The electrode sits on the workpiece (stop mode 2) from 0.3 s to 0.5 s of a 1 s run."""
+    from edmsim.metrics import step_metrics
+    from edmsim.solver import layout as L
+
+    t = np.linspace(0.0, 1.0, 1001)
+    stop_mode = np.where((t >= 0.3) & (t < 0.5), L.ST_BLOCKED, L.ST_FREE).astype(float)
+    m = step_metrics(t, np.exp(-t), initial=1.0, reference=0.0, unit="m", velocity=-np.exp(-t),
+                     velocity_unit="m_s", stop_mode=stop_mode)
+    assert m["short_circuit_time_s"] == pytest.approx(0.2, abs=1e-12)
+    assert step_metrics(t, np.exp(-t), initial=1.0, reference=0.0, unit="m", velocity=-np.exp(-t),
+                        velocity_unit="m_s")["short_circuit_time_s"] == 0.0

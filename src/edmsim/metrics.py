@@ -17,10 +17,11 @@ import math
 import numpy as np
 
 from ._jit import jit
+from .solver.layout import ST_BLOCKED
 
 __all__ = ["METRIC_NAMES", "N_METRICS", "metric_names", "metrics_dict", "step_metrics", "step_metrics_kernel"]
 
-(M_RISE, M_SETTLE, M_OVERSHOOT, M_PAST, M_SSE, M_PEAK, M_IAE, M_ITAE, M_TREF, M_TAIL, M_LIMIT, N_METRICS) = range(12)
+(M_RISE, M_SETTLE, M_OVERSHOOT, M_PAST, M_SSE, M_PEAK, M_IAE, M_ITAE, M_TREF, M_SHORT, M_TAIL, M_LIMIT, N_METRICS) = range(13)
 
 # names with the unit of the tracked signal ("{u}") or of its velocity ("{v}") to fill in
 METRIC_NAMES = (
@@ -33,6 +34,7 @@ METRIC_NAMES = (
     "iae_{u}_s",
     "itae_{u}_s2",
     "time_to_reference_s",
+    "short_circuit_time_s",
     "tail_peak_to_peak_{u}",
     "limit_cycle",
 )
@@ -53,8 +55,9 @@ def _first_crossing(time_s, signal, initial, span, level):
 
 
 @jit
-def step_metrics_kernel(time_s, signal, velocity, initial, reference, band, tail, out):
-    """Fill ``out[N_METRICS]`` with the metrics of ``signal(time_s)`` (NaN: not reached)."""
+def step_metrics_kernel(time_s, signal, velocity, stop_mode, initial, reference, band, tail, out):
+    """Fill ``out[N_METRICS]`` with the metrics of ``signal(time_s)`` (NaN: not reached);
+    ``stop_mode`` is the solver's stop-mode signal (2 while the electrode is on the workpiece)."""
     n = time_s.shape[0]
     final = signal[n - 1]
     travel = final - initial
@@ -71,6 +74,7 @@ def step_metrics_kernel(time_s, signal, velocity, initial, reference, band, tail
     peak_v = 0.0
     iae = 0.0
     itae = 0.0
+    shorted = 0.0
     for k in range(n):
         if abs(signal[k] - final) > band * abs(travel):
             settle = time_s[min(k + 1, n - 1)]
@@ -83,6 +87,8 @@ def step_metrics_kernel(time_s, signal, velocity, initial, reference, band, tail
             e0 = abs(signal[k - 1] - reference)
             e1 = abs(signal[k] - reference)
             iae += 0.5 * dt * (e0 + e1)
+            if stop_mode[k - 1] == ST_BLOCKED:
+                shorted += dt
             itae += 0.5 * dt * (time_s[k - 1] * e0 + time_s[k] * e1)
     out[M_SETTLE] = settle
     out[M_OVERSHOOT] = max(0.0, peak_progress - 1.0) * 100.0
@@ -91,6 +97,7 @@ def step_metrics_kernel(time_s, signal, velocity, initial, reference, band, tail
     out[M_PEAK] = peak_v
     out[M_IAE] = iae
     out[M_ITAE] = itae
+    out[M_SHORT] = shorted
     out[M_TREF] = _first_crossing(time_s, signal, initial, reference - initial, 1.0) if reference != initial else 0.0
     # tail: peak-to-peak and direction reversals over the last ``tail`` of the run
     t_tail = time_s[n - 1] * (1.0 - tail)
@@ -138,6 +145,7 @@ def step_metrics(
     unit: str,
     velocity: np.ndarray,
     velocity_unit: str,
+    stop_mode: np.ndarray | None = None,
     band: float = 0.02,
     tail: float = 0.25,
 ) -> dict[str, float | bool | None]:
@@ -148,7 +156,8 @@ def step_metrics(
     reference, 0 if it never gets there), ``steady_state_error_<unit>`` (final minus reference), ``peak_velocity_<velocity_unit>``,
     ``iae_<unit>_s``, ``itae_<unit>_s2``, ``time_to_reference_s`` (first time the
     reference is reached; ``None`` if never), ``tail_peak_to_peak_<unit>`` over the last
-    ``tail`` of the run, and ``limit_cycle``: the tail still swings by more than the
+    ``tail`` of the run, ``short_circuit_time_s`` (time on the workpiece, from the solver's
+    ``stop_mode`` signal; 0 without it), and ``limit_cycle``: the tail still swings by more than the
     settling band and reverses direction at least twice (a sustained oscillation, such as
     the hunting that backlash and integral action cause).
     """
@@ -157,6 +166,7 @@ def step_metrics(
         np.ascontiguousarray(time_s, dtype=float),
         np.ascontiguousarray(signal, dtype=float),
         np.ascontiguousarray(velocity, dtype=float),
+        np.zeros(len(time_s)) if stop_mode is None else np.ascontiguousarray(stop_mode, dtype=float),
         float(initial),
         float(reference),
         float(band),

@@ -99,6 +99,7 @@ class SimulationResult:
             reference=spec.reference(self.params),
             unit=spec.tracked_unit,
             velocity=self[spec.velocity],
+            stop_mode=self["stop_mode"],
             velocity_unit=spec.velocity_unit,
         )
 

@@ -11,7 +11,7 @@ from numba import njit, prange
 
 from ..metrics import N_METRICS, step_metrics_kernel
 from .kernel import N_WORK, integrate, output_rows
-from .layout import N_CTRL, N_GUARDS, N_MODES, N_SIGNALS, N_STATES, S_T, STATUS_OK
+from .layout import N_CTRL, N_GUARDS, N_MODES, N_SIGNALS, N_STATES, S_SMODE, S_T, STATUS_OK
 
 __all__ = ["integrate_batch"]
 
@@ -37,7 +37,8 @@ def integrate_batch(
             time_s = out[:, S_T].copy()
             signal = out[:, tracked].copy()
             speed = out[:, velocity].copy()
-            step_metrics_kernel(time_s, signal, speed, initial[v], reference[v], band, tail, metrics[v])
+            stop_mode = out[:, S_SMODE].copy()
+            step_metrics_kernel(time_s, signal, speed, stop_mode, initial[v], reference[v], band, tail, metrics[v])
         else:
             for k in range(N_METRICS):
                 metrics[v, k] = math.nan
