@@ -56,15 +56,18 @@ class Experiment:
     reference: Callable[[SystemParams], float]
     velocity: str
     velocity_unit: str
-    csv_columns: tuple[str, ...]
+    has_workpiece: bool = False
+
+    @property
+    def csv_columns(self) -> tuple[str, ...]:
+        """The trace columns written to CSV (SI, unit in the name)."""
+        return _MOTION_COLUMNS + (_PROCESS_COLUMNS if self.has_workpiece else ())
 
     @property
     def signals(self) -> tuple[str, ...]:
         """The signals a run of this experiment has (the process ones only with a workpiece)."""
         names = tuple(name for name, _ in L.SIGNALS)
-        if "gap_m" in self.csv_columns:
-            return names
-        return tuple(n for n in names if n not in _PROCESS_COLUMNS)
+        return names if self.has_workpiece else tuple(n for n in names if n not in _PROCESS_COLUMNS)
 
 
 EXPERIMENTS: dict[str, Experiment] = {
@@ -79,7 +82,6 @@ EXPERIMENTS: dict[str, Experiment] = {
         reference=ideal_open_loop_speed_rad_s,
         velocity="motor_speed_rad_s",
         velocity_unit="rad_s",
-        csv_columns=_MOTION_COLUMNS,
     ),
     "servo": Experiment(
         name="servo",
@@ -92,7 +94,6 @@ EXPERIMENTS: dict[str, Experiment] = {
         reference=lambda p: p.experiment.servo_target_position_m,
         velocity="electrode_velocity_m_s",
         velocity_unit="m_s",
-        csv_columns=_MOTION_COLUMNS,
     ),
     "edm": Experiment(
         name="edm",
@@ -105,7 +106,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         reference=reference_gap_m,
         velocity="electrode_velocity_m_s",
         velocity_unit="m_s",
-        csv_columns=_MOTION_COLUMNS + _PROCESS_COLUMNS,
+        has_workpiece=True,
     ),
 }
 

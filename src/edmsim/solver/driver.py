@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..blocks.process import gap_for_ignition_delay_m, gap_voltage_v
-from ..params import SolverParams, SystemParams
+from ..params import ParameterError, SolverParams, SystemParams
 from . import layout as L
 from .kernel import N_WORK, integrate, output_rows
 
@@ -34,7 +34,7 @@ def reference_voltage_v(params: SystemParams) -> float:
 def pack(params: SystemParams, experiment: str) -> np.ndarray:
     """The kernel's parameter vector for ``experiment`` (switched-off blocks packed as off)."""
     if experiment not in EXPERIMENTS:
-        raise ValueError(f"experiment = {experiment!r} is unknown: choose one of {', '.join(map(repr, EXPERIMENTS))}.")
+        raise ParameterError(f"experiment = {experiment!r} is unknown: choose one of {', '.join(map(repr, EXPERIMENTS))}.")
     m, fr, dz, sat, bl, dt = params.motor, params.friction, params.dead_zone, params.saturation, params.backlash, params.drivetrain
     c, pr, ex = params.controller, params.process, params.experiment
     p = np.zeros(L.N_PARAMS)
