@@ -41,6 +41,7 @@ class _Figure:
     label: str
     title: Callable[[SystemParams], str]
     reference: bool = False
+    zoom_start: bool = False
 
 
 _FIGURES = (
@@ -51,6 +52,7 @@ _FIGURES = (
     _Figure(
         "fig10_servo_velocity.png", "servo", "electrode_velocity_m_s", "electrode velocity",
         lambda p: "Fig. 10: PID servo, electrode velocity (negative = towards the workpiece)",
+        zoom_start=True,
     ),
     _Figure(
         "fig11_servo_position.png", "servo", "electrode_position_m", "electrode position",
@@ -67,7 +69,9 @@ _FIGURES = (
 
 
 _ZOOM_FROM = 0.4
-"""The zoom panel shows the run from this fraction of its duration on."""
+"""The zoom panel of a figure with a reference shows the run from this fraction on."""
+_ZOOM_START = 0.3
+"""The zoom panel of a ``zoom_start`` figure shows the run up to this fraction."""
 
 
 class _Group(click.Group):
@@ -135,30 +139,35 @@ def _summary(result: SimulationResult) -> str:
 
 
 def _plot_figure(fig: _Figure, by_model: dict[str, SimulationResult], system: SystemParams) -> Axes:
-    """One paper figure; with a reference, a second panel zooms on the approach to it."""
+    """One paper figure; with a reference, a second panel zooms on the approach to it, and
+    with ``zoom_start`` on the start of the run."""
     from matplotlib.figure import Figure
 
     runs = list(by_model.values())
-    if not fig.reference:
+    if not fig.reference and not fig.zoom_start:
         ax = plot_signal(runs, fig.signal, label=fig.label)
         ax.set_title(fig.title(system))
         return ax
-    reference = EXPERIMENTS[fig.experiment].reference(system)
+    reference = EXPERIMENTS[fig.experiment].reference(system) if fig.reference else None
     figure = Figure(figsize=(11.0, 4.4), layout="constrained")
     ax, zoom = figure.subplots(1, 2, width_ratios=(3, 2))
     plot_signal(runs, fig.signal, ax, reference=reference, label=fig.label)
     plot_signal(runs, fig.signal, zoom, reference=reference, label=fig.label)
     end_s = runs[0].time_s[-1]
-    tail = [r[fig.signal][r.time_s >= _ZOOM_FROM * end_s] for r in runs]
-    low, high = min(min(t.min() for t in tail), reference), max(max(t.max() for t in tail), reference)
+    start_s, stop_s = (0.0, _ZOOM_START * end_s) if fig.zoom_start else (_ZOOM_FROM * end_s, end_s)
+    window = [r[fig.signal][(r.time_s >= start_s) & (r.time_s <= stop_s)] for r in runs]
+    low, high = min(w.min() for w in window), max(w.max() for w in window)
+    if reference is not None:
+        low, high = min(low, reference), max(high, reference)
     # the units plot_signal chose, from the same values
     time = display("time_s", np.concatenate([r.time_s for r in runs]))
     shown = display(fig.signal, np.concatenate([r[fig.signal] for r in runs]))
     pad = 0.15 * (high - low)
-    zoom.set_xlim(_ZOOM_FROM * end_s * time.scale, end_s * time.scale)
+    zoom.set_xlim(start_s * time.scale, stop_s * time.scale)
     zoom.set_ylim((low - pad) * shown.scale, (high + pad) * shown.scale)
     zoom.get_legend().remove()
-    zoom.set_title(f"zoom: last {100 * (1 - _ZOOM_FROM):.0f} % of the run", fontsize="medium")
+    part = f"first {100 * _ZOOM_START:.0f} %" if fig.zoom_start else f"last {100 * (1 - _ZOOM_FROM):.0f} %"
+    zoom.set_title(f"zoom: {part} of the run", fontsize="medium")
     figure.suptitle(fig.title(system))
     return ax
 
