@@ -42,7 +42,7 @@ from .experiments import EXPERIMENTS, Model
 from .metrics import metric_names
 from .params import BLOCKS, ParameterError, SystemParams
 from .presets import get_preset
-from .result import write_atomic, write_json
+from .result import SimulationError, write_atomic, write_json
 
 __all__ = [
     "GridAxis",
@@ -571,7 +571,7 @@ def _run_local(spec: SweepSpec, todo: Sequence[int]) -> Iterator[tuple[int, pd.D
 def _run_on_cluster(spec: SweepSpec, todo: Sequence[int], scheduler: str) -> Iterator[tuple[int, pd.DataFrame]]:
     """One Dask task per chunk; results come back here as they finish. A task lost with
     its worker is run again by the scheduler, and only its first result arrives."""
-    from distributed import Client, as_completed
+    from distributed import Client, KilledWorker, as_completed
 
     try:  # the connect timeout is Dask's distributed.comm.timeouts.connect
         client = Client(scheduler, set_as_default=False)
@@ -583,7 +583,15 @@ def _run_on_cluster(spec: SweepSpec, todo: Sequence[int], scheduler: str) -> Ite
             for index in todo
         }
         for future in as_completed(futures, loop=client.loop):
-            yield futures.pop(future), future.result()
+            index = futures.pop(future)
+            try:
+                table = future.result()
+            except KilledWorker as err:
+                raise SimulationError(
+                    f"chunk {index} was lost with every worker that ran it ({err}); the finished chunks are "
+                    "kept: fix the workers (memory, edmsim installed) and run the sweep again to resume."
+                ) from None
+            yield index, table
             future.release()
 
 
