@@ -82,11 +82,10 @@ def initial_state(p: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class KernelRun:
-    """Raw kernel output: signal rows, final state and modes, statistics and status."""
+    """Raw kernel output: signal rows, final state, statistics and status."""
 
     out: np.ndarray
     x_end: np.ndarray
-    mode_end: np.ndarray
     stats: dict[str, int]
     status: int
 
@@ -106,4 +105,4 @@ def run_kernel(p: np.ndarray, duration_s: float, solver: SolverParams) -> Kernel
         p, initial_state(p), duration_s, solver.output_interval_s, solver.rtol, atol, solver.max_step_s,
         int(solver.max_steps), out, stats, work, mode, np.zeros(L.N_CTRL), np.zeros((2, L.N_GUARDS)),
     )
-    return KernelRun(out, work[0].copy(), mode, dict(zip(L.STATS_NAMES, (int(s) for s in stats))), int(status))
+    return KernelRun(out, work[0].copy(), dict(zip(L.STATS_NAMES, (int(s) for s in stats))), int(status))
