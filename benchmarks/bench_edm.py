@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable
 
 import edmsim
-from edmsim.solver.driver import pack, run_kernel
+from edmsim.experiments import system_for
 from edmsim.solver.reference import solve_reference
 
 _FRESH = "import time; t=time.perf_counter(); import edmsim; edmsim.simulate(edmsim.lee2016(), 'edm'); print(time.perf_counter()-t)"
@@ -44,7 +44,8 @@ def median_time(fn: Callable[[], object], repeats: int) -> float:
 
 def main() -> None:
     params = edmsim.lee2016().with_values({"experiment.edm_duration_s": 0.2})
-    p = pack(params, "edm")
+    system = system_for("edm")
+    p = system.pack(params)
     coarse = params.solver.replace(output_interval_s=1e-4)
     duration = params.experiment.edm_duration_s
     rows = [
@@ -52,10 +53,10 @@ def main() -> None:
             f"edmsim.simulate ({params.solver.output_interval_s * 1e6:g} us output)",
             median_time(lambda: edmsim.simulate(params, "edm"), 20),
         ),
-        ("edmsim kernel (0.1 ms output)", median_time(lambda: run_kernel(p, duration, coarse), 20)),
+        ("edmsim kernel (0.1 ms output)", median_time(lambda: system.run(p, duration, coarse), 20)),
         (
             "SciPy DOP853 + events, same RHS",
-            median_time(lambda: solve_reference(p, duration, 1e-4, rtol=params.solver.rtol, atol=params.solver.atol), 3),
+            median_time(lambda: solve_reference(system, p, duration, 1e-4, rtol=params.solver.rtol, atol=params.solver.atol), 3),
         ),
     ]
     base = rows[0][1]

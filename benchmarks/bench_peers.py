@@ -39,8 +39,7 @@ from scipy.integrate import solve_ivp
 
 import edmsim
 from edmsim.batch import simulate_batch
-from edmsim.solver import layout as L
-from edmsim.solver.driver import pack, run_kernel
+from edmsim.experiments import system_for
 from edmsim.solver.reference import solve_reference
 
 DURATION_S = 0.2
@@ -152,8 +151,9 @@ def control_run(params: edmsim.SystemParams, grid: np.ndarray, system: ct.Interc
 
 def edmsim_run(params: edmsim.SystemParams) -> np.ndarray:
     """Electrode position of one kernel run on the ``GRID_S`` grid."""
-    run = run_kernel(pack(params, "servo"), params.experiment.servo_duration_s, params.solver)
-    return run.out[:, L.S_Z]
+    system = system_for("servo")
+    run = system.run(system.pack(params), params.experiment.servo_duration_s, params.solver)
+    return run.column("electrode_position_m")
 
 
 def measure(fn: Callable[[], Any], repeats: int) -> tuple[float, float, Any]:
@@ -178,7 +178,8 @@ def main() -> None:
     repeats = 5 if args.quick else 20
     params = benchmark_params()
     grid = np.arange(int(round(DURATION_S / GRID_S)) + 1) * GRID_S
-    reference = solve_reference(pack(params, "servo"), DURATION_S, GRID_S)[:, L.S_Z]
+    servo = system_for("servo")
+    reference = solve_reference(servo, servo.pack(params), DURATION_S, GRID_S)[:, servo.signal_index("electrode_position_m")]
     system = control_system(params)
 
     rows = []

@@ -12,8 +12,9 @@ import math
 import numpy as np
 
 from edmsim import SystemParams
-from edmsim.solver import layout as L
-from edmsim.solver.driver import KernelRun, pack, run_kernel
+from edmsim.experiments import system_for
+from edmsim.solver.status import STATUS_OK
+from edmsim.system import KernelRun
 
 
 def solver(params: SystemParams, **changes: float):
@@ -26,22 +27,24 @@ def run(
     experiment: str,
     duration_s: float,
     *,
-    vector_changes: dict[int, float] | None = None,
+    param_changes: dict[str, float] | None = None,
+    x0: np.ndarray | None = None,
     **solver_changes: float,
 ) -> KernelRun:
-    """Pack ``params`` for ``experiment``, optionally edit packed slots, and run the kernel."""
-    p = pack(params, experiment)
-    for slot, value in (vector_changes or {}).items():
-        p[slot] = value
-    result = run_kernel(p, duration_s, solver(params, **solver_changes))
-    assert result.status == L.STATUS_OK, result.message
+    """Pack ``params`` for ``experiment``'s system, optionally edit packed slots by name
+    (``"voltage_step.open_loop_voltage_v"``), and run the kernel from ``x0`` (default start)."""
+    system = system_for(experiment)
+    p = system.pack(params)
+    for name, value in (param_changes or {}).items():
+        p[system.param_index(name)] = value
+    result = system.run(p, duration_s, solver(params, **solver_changes), x0=x0)
+    assert result.status == STATUS_OK, result.message
     return result
 
 
 def column(result: KernelRun, name: str) -> np.ndarray:
     """One named signal of a kernel run."""
-    index = {n: k for k, (n, _) in enumerate(L.SIGNALS)}[name]
-    return result.out[:, index]
+    return result.column(name)
 
 
 def screw_radius_m(params: SystemParams) -> float:
@@ -77,3 +80,20 @@ ENERGY_TERMS = (
     "magnetic_energy_j",
     "elastic_energy_j",
 )
+
+
+def touching_start(params: SystemParams, overlap_m: float = 0.0) -> np.ndarray:
+    """The EDM system's start with the workpiece surface ``overlap_m`` above the electrode
+    (0: gap exactly 0), the sensor reading the short circuit and no derivative kick."""
+    system = system_for("edm")
+    p = system.pack(params)
+    x0 = system.initial_state(p)
+    z0 = params.experiment.initial_electrode_position_m
+    v_short = params.process.short_circuit_voltage_v
+    x0[system.state_index("workpiece_position_m")] = z0 + overlap_m
+    x0[system.state_index("measured_gap_voltage_v")] = v_short
+    x0[system.state_index("pid_derivative_filter_m")] = (
+        p[system.param_index("gap_sensor.control_gain_m_per_v")]
+        * (v_short - p[system.param_index("gap_sensor.reference_voltage_v")])
+    )
+    return x0

@@ -10,8 +10,7 @@ from _support import equivalent_damping_nm_s, equivalent_inertia_kg_m2, screw_ra
 from numpy.polynomial import polynomial as P
 
 from edmsim import EXPERIMENTS, ParameterError, SimulationError, SystemParams, simulate
-from edmsim.experiments import ideal_open_loop_speed_rad_s
-from edmsim.solver import layout as L
+from edmsim.experiments import ideal_open_loop_speed_rad_s, system_for
 
 MODELS = ("linear", "nonlinear")
 
@@ -43,7 +42,7 @@ def test_simulate_returns_finite_named_signals_on_the_output_grid(
     results: dict, experiment: str, model: str
 ) -> None:
     result = results[(experiment, model)]
-    assert set(result.signals) == set(EXPERIMENTS[experiment].signals)
+    assert set(result.signals) == set(system_for(experiment).signal_names)
     for name, values in result.signals.items():
         assert np.all(np.isfinite(values)), name
     t = result.time_s
@@ -82,10 +81,10 @@ def test_signal_lookup_names_the_available_signals(results: dict) -> None:
 def test_to_pandas_indexes_every_signal_by_time(results: dict) -> None:
     frame = results[("servo", "linear")].to_pandas()
     assert frame.index.name == "time_s"
-    assert set(frame.columns) == set(EXPERIMENTS["servo"].signals) - {"time_s"}
+    assert set(frame.columns) == set(system_for("servo").signal_names) - {"time_s"}
     assert "gap_voltage_v" not in frame.columns  # no workpiece in the servo experiment
     edm = results[("edm", "linear")].to_pandas()
-    assert set(edm.columns) == {name for name, _ in L.SIGNALS} - {"time_s"}
+    assert set(edm.columns) == set(system_for("edm").signal_names) - {"time_s"}
 
 
 def test_linear_open_loop_metrics_reference_is_the_analytic_steady_speed(

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from edmsim.components.servo_drive import ST_BLOCKED, ST_FREE
 from edmsim.metrics import step_metrics
 
 TAU = 2e-3
@@ -120,11 +121,8 @@ def test_constant_error_gives_iae_error_times_duration() -> None:
 
 def test_short_circuit_time_is_the_time_spent_on_the_workpiece() -> None:
     """The electrode sits on the workpiece (stop mode 2) from 0.3 s to 0.5 s of a 1 s run."""
-    from edmsim.metrics import step_metrics
-    from edmsim.solver import layout as L
-
     t = np.linspace(0.0, 1.0, 1001)
-    stop_mode = np.where((t >= 0.3) & (t < 0.5), L.ST_BLOCKED, L.ST_FREE).astype(float)
+    stop_mode = np.where((t >= 0.3) & (t < 0.5), ST_BLOCKED, ST_FREE).astype(float)
     m = step_metrics(t, np.exp(-t), initial=1.0, reference=0.0, unit="m", velocity=-np.exp(-t),
                      velocity_unit="m_s", stop_mode=stop_mode)
     assert m["short_circuit_time_s"] == pytest.approx(0.2, abs=1e-12)

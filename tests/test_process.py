@@ -13,7 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from edmsim import SystemParams
-from edmsim.blocks.process import (
+from edmsim.components.process.equations import (
     gap_for_ignition_delay_m,
     gap_voltage_v,
     ignition_delay_s,

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _support import column, run
+from _support import column, run, touching_start
 
-from edmsim import EXPERIMENTS, SystemParams
-from edmsim.solver import layout as L
-from edmsim.solver.driver import pack
+from edmsim import SystemParams
+from edmsim.components.servo_drive import ST_BLOCKED
+from edmsim.experiments import system_for
 from edmsim.solver.reference import solve_reference
 
 INTERVAL_S = 1e-4
@@ -21,18 +21,20 @@ REFERENCE_RTOL = (
 CASES = [(e, m) for e in DURATION_S for m in ("linear", "nonlinear")]
 
 
-def _columns(out: np.ndarray) -> dict[str, int]:
-    return {name: k for k, (name, _) in enumerate(L.SIGNALS)}
+def _columns(experiment: str) -> dict[str, int]:
+    return {name: k for k, name in enumerate(system_for(experiment).signal_names)}
+
+
+def _reference(params: SystemParams, experiment: str, duration_s: float, **kwargs) -> np.ndarray:
+    system = system_for(experiment)
+    return solve_reference(system, system.pack(params), duration_s, INTERVAL_S, rtol=REFERENCE_RTOL, **kwargs)
 
 
 @pytest.fixture(scope="module")
 def references(preset: SystemParams) -> dict[tuple[str, str], np.ndarray]:
     refs = {}
     for experiment, model in CASES:
-        p = pack(preset.model(model), experiment)
-        refs[(experiment, model)] = solve_reference(
-            p, DURATION_S[experiment], INTERVAL_S, rtol=REFERENCE_RTOL
-        )
+        refs[(experiment, model)] = _reference(preset.model(model), experiment, DURATION_S[experiment])
     return refs
 
 
@@ -40,7 +42,7 @@ def _relative_error(
     fast, ref: np.ndarray, name: str, where: np.ndarray | None = None
 ) -> float:
     """Largest error (over ``where``) relative to the signal's excursion from its start."""
-    k = _columns(ref)[name]
+    k = fast.system.signal_index(name)
     truth = ref[:, k]
     scale = np.max(np.abs(truth - truth[0]))
     if (
@@ -58,7 +60,7 @@ def _after_backlash_impacts(ref: np.ndarray, params: SystemParams) -> np.ndarray
     window = 5 * j_load / params.backlash.contact_damping_nm_s_per_rad
     t = ref[:, 0]
     near = np.zeros(t.shape, dtype=bool)
-    for tc in t[np.flatnonzero(np.diff(ref[:, L.S_BMODE])) + 1]:
+    for tc in t[np.flatnonzero(np.diff(ref[:, _columns("servo")["backlash_mode"]])) + 1]:
         near |= (t >= tc - INTERVAL_S) & (t <= tc + window)
     return near
 
@@ -89,8 +91,8 @@ def test_fast_solver_agrees_with_the_reference_within_its_tolerance(
         output_interval_s=INTERVAL_S,
     )
     ref = references[(experiment, model)]
-    signals = EXPERIMENTS[experiment].signals
-    assert not np.isnan(ref[:, [L.SIGNAL_INDEX[s] for s in signals]]).any()
+    signals = system_for(experiment).signal_names
+    assert not np.isnan(ref).any()
     away = ~_after_backlash_impacts(ref, params)
     assert away.mean() > 0.95
     positions = [
@@ -105,7 +107,7 @@ def test_fast_solver_agrees_with_the_reference_within_its_tolerance(
         assert _relative_error(fast, ref, name) <= 300 * rtol, name
     # the modes (stick/slip, backlash side, contact) agree at almost every output time
     for name in ("friction_mode", "backlash_mode", "stop_mode"):
-        k = _columns(ref)[name]
+        k = _columns(experiment)[name]
         assert np.mean(column(fast, name) != ref[:, k]) <= 0.001, name
 
 
@@ -115,8 +117,7 @@ def test_sampled_controller_agrees_with_the_reference(
 ) -> None:
     params = preset.with_values({"controller.sample_period_s": 2e-4})
     rtol, duration = 1e-6, 0.1
-    p = pack(params, experiment)
-    ref = solve_reference(p, duration, INTERVAL_S, rtol=REFERENCE_RTOL)
+    ref = _reference(params, experiment, duration)
     fast = run(
         params,
         experiment,
@@ -188,17 +189,17 @@ def test_reference_lets_go_of_the_electrode_when_the_motor_pulls_back(
     """A workpiece can only push: with a rigid gear the electrode may rest on it only while
     the motor torque Kt i pushes down (i >= 0). No derivative action: the electrode overshoots."""
     params = preset.with_values({"controller.kd_v_s_per_m": 0.0}).linear()
-    ref = solve_reference(pack(params, "edm"), 0.1, INTERVAL_S, rtol=REFERENCE_RTOL)
+    ref = _reference(params, "edm", 0.1)
     fast = run(params, "edm", 0.1, rtol=1e-8, atol=1e-11, output_interval_s=INTERVAL_S)
     assert column(fast, "impact_loss_j")[-1] > 0.0, (
         "precondition: the electrode must hit the workpiece"
     )
-    fast_held = column(fast, "stop_mode") == L.ST_BLOCKED
+    fast_held = column(fast, "stop_mode") == ST_BLOCKED
     assert np.all(
         column(fast, "current_a")[fast_held] >= 0.0
     )  # the fast solver obeys it
-    k = _columns(ref)
-    held = ref[:, k["stop_mode"]] == L.ST_BLOCKED
+    k = _columns("edm")
+    held = ref[:, k["stop_mode"]] == ST_BLOCKED
     assert np.all(ref[held, k["current_a"]] >= 0.0), (
         f"{held.sum()} samples held with the motor pulling back"
     )
@@ -210,7 +211,7 @@ def test_fast_solver_agrees_with_the_reference_on_a_run_with_electrode_impacts(
 ) -> None:
     params = preset.with_values({"controller.kd_v_s_per_m": 0.0}).model(model)
     rtol = 1e-7
-    ref = solve_reference(pack(params, "edm"), 0.1, INTERVAL_S, rtol=REFERENCE_RTOL)
+    ref = _reference(params, "edm", 0.1)
     fast = run(
         params, "edm", 0.1, rtol=rtol, atol=rtol * 1e-3, output_interval_s=INTERVAL_S
     )
@@ -221,23 +222,12 @@ def test_fast_solver_agrees_with_the_reference_on_a_run_with_electrode_impacts(
 
 
 def test_reference_retracts_an_electrode_that_starts_on_the_workpiece(
-    preset: SystemParams, budgeted_solve_ivp, monkeypatch: pytest.MonkeyPatch
+    preset: SystemParams, budgeted_solve_ivp
 ) -> None:
-    from edmsim.solver import reference
-
-    original = reference.initial_state
-
-    def touching(p: np.ndarray) -> np.ndarray:
-        x0 = original(p)
-        x0[L.X_W] = p[L.P_Z0]  # gap exactly 0
-        x0[L.X_VGF] = p[L.P_VSHORT]
-        x0[L.X_DF] = p[L.P_KC] * (p[L.P_VSHORT] - p[L.P_VREF])
-        return x0
-
-    monkeypatch.setattr(reference, "initial_state", touching)
     params = preset.linear()
-    ref = solve_reference(pack(params, "edm"), 5e-3, INTERVAL_S, rtol=REFERENCE_RTOL)
-    assert ref[0, L.S_GAP] == 0.0
+    ref = _reference(params, "edm", 5e-3, x0=touching_start(params))  # gap exactly 0
+    gap = _columns("edm")["gap_m"]
+    assert ref[0, gap] == 0.0
     assert (
-        ref[-1, L.S_GAP] > 0.0
+        ref[-1, gap] > 0.0
     )  # short circuit: the servo backs off (the fast solver does)

@@ -1,4 +1,4 @@
-"""The compiled solver (``solver.kernel`` through ``solver.driver``): analytic motor
+"""The compiled solver (``solver.hybrid`` on the composed systems): analytic motor
 response, stiction, backlash, lead-screw kinematics, the energy balance, the PID integrator
 clamp, the electrode on the workpiece, and failures reported as a status."""
 
@@ -15,13 +15,17 @@ from _support import (
     equivalent_inertia_kg_m2,
     run,
     screw_radius_m,
+    touching_start,
 )
 from scipy import signal
 
 from edmsim import SystemParams
-from edmsim.solver import driver
-from edmsim.solver import layout as L
-from edmsim.solver.driver import pack, run_kernel
+from edmsim.components.controllers.pid import IN_HOLD
+from edmsim.components.servo_drive import BL_GAP, BL_NEG, BL_POS, FR_POS, FR_STUCK
+from edmsim.experiments import system_for
+from edmsim.solver.status import STATUS_MAX_STEPS, STATUS_OK
+
+STEP_VOLTAGE = "voltage_step.open_loop_voltage_v"
 
 
 def _open_loop_only_friction(
@@ -140,7 +144,7 @@ def test_stuck_shaft_does_not_move_below_breakaway(
         column(out, "electrode_position_m")
         == params.experiment.initial_electrode_position_m
     )
-    assert np.all(column(out, "friction_mode") == L.FR_STUCK)
+    assert np.all(column(out, "friction_mode") == FR_STUCK)
 
 
 def test_stuck_shaft_does_not_creep_over_a_long_run(preset: SystemParams) -> None:
@@ -225,7 +229,7 @@ def test_shaft_breaks_away_when_the_rising_current_torque_reaches_breakaway(
         angle[t < t_break - dt] == 0.0
     )
     assert np.all(speed[t > t_break + dt] > 0.0)
-    assert column(out, "friction_mode")[-1] == L.FR_POS
+    assert column(out, "friction_mode")[-1] == FR_POS
 
 
 # --- backlash (Fig. 6b) -------------------------------------------------------------------------
@@ -263,7 +267,7 @@ def test_load_stays_still_until_the_motor_has_turned_n_b(
         params,
         "open-loop",
         3e-3,
-        vector_changes={L.P_USTEP: volts},
+        param_changes={STEP_VOLTAGE: volts},
         rtol=1e-10,
         atol=1e-13,
         output_interval_s=dt,
@@ -272,12 +276,12 @@ def test_load_stays_still_until_the_motor_has_turned_n_b(
     motor_turn = column(out, "motor_angle_rad") / n  # in screw radians
     # before the flank the load is exactly still; the motor has not yet turned b
     assert np.all(direction * motor_turn[:k] <= b * (1 + 1e-9))
-    assert np.all(column(out, "backlash_mode")[:k] == L.BL_GAP)
+    assert np.all(column(out, "backlash_mode")[:k] == BL_GAP)
     # it starts to move within one output interval of the motor reaching b
     step = abs(column(out, "motor_speed_rad_s")[k]) / n * dt
     assert b - step <= direction * motor_turn[k - 1] <= b
     assert b <= direction * motor_turn[k] <= b + step
-    assert column(out, "backlash_mode")[k] == (L.BL_POS if direction > 0 else L.BL_NEG)
+    assert column(out, "backlash_mode")[k] == (BL_POS if direction > 0 else BL_NEG)
     # and it moves in the direction of the drive
     assert (
         direction
@@ -290,27 +294,23 @@ def test_load_stays_still_until_the_motor_has_turned_n_b(
 
 
 def test_reversal_crosses_the_whole_gap_2b_before_the_load_moves(
-    backlash_params: SystemParams, monkeypatch: pytest.MonkeyPatch
+    backlash_params: SystemParams,
 ) -> None:
     """Start on the + flank (motor angle n b, load at 0, at rest) and drive backwards: the
     load stays still until the motor has turned back 2 n b, the full width of the loop."""
     params = backlash_params
     n, b = params.drivetrain.gear_ratio, params.backlash.half_width_rad
-    original = driver.initial_state
-
-    def on_the_positive_flank(p: np.ndarray) -> np.ndarray:
-        x0 = original(p)
-        x0[L.X_THM] = n * b
-        return x0
-
-    monkeypatch.setattr(driver, "initial_state", on_the_positive_flank)
+    system = system_for("open-loop")
+    x0 = system.initial_state(system.pack(params))
+    x0[system.state_index("motor_angle_rad")] = n * b  # on the positive flank
     dt = 1e-6
     volts = -params.experiment.open_loop_voltage_v
     out = run(
         params,
         "open-loop",
         4e-3,
-        vector_changes={L.P_USTEP: volts},
+        param_changes={STEP_VOLTAGE: volts},
+        x0=x0,
         rtol=1e-10,
         atol=1e-13,
         output_interval_s=dt,
@@ -340,7 +340,7 @@ def test_steady_drive_deflects_the_gear_contact_by_torque_over_stiffness(
     out = run(params, "open-loop", 0.4, rtol=1e-11, atol=1e-14, output_interval_s=1e-3)
     lead = column(out, "motor_angle_rad")[-1] / n - _screw_angle(out, params)[-1]
     screw_speed = column(out, "screw_speed_rad_s")[-1]
-    assert column(out, "backlash_mode")[-1] == L.BL_POS
+    assert column(out, "backlash_mode")[-1] == BL_POS
     assert screw_speed == pytest.approx(
         column(out, "motor_speed_rad_s")[-1] / n, rel=1e-9
     )
@@ -492,7 +492,7 @@ def test_integrator_holds_while_the_output_is_at_the_limit(
         0.5 * (e[1:] * running[1:] + e[:-1] * running[:-1]) * np.diff(t)
     )
     unclamped = ki * np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t))
-    assert out.x_end[L.X_INT] == pytest.approx(clamped, rel=1e-4)
+    assert out.x_end[out.system.state_index("pid_integral_v")] == pytest.approx(clamped, rel=1e-4)
     assert abs(unclamped - clamped) > 100 * 1e-4 * abs(
         clamped
     )  # the test can tell the two apart
@@ -506,7 +506,7 @@ def test_integrator_does_not_grow_during_a_run_spent_at_the_limit(
         "precondition: at the limit"
     )
     assert np.all(column(out, "control_error_m") > 0)
-    assert out.x_end[L.X_INT] == 0.0
+    assert out.x_end[out.system.state_index("pid_integral_v")] == 0.0
     # without the limit the same error would wind the integrator up
     free = run(
         preset.with_values({"saturation.enabled": False}),
@@ -517,41 +517,26 @@ def test_integrator_does_not_grow_during_a_run_spent_at_the_limit(
         output_interval_s=1e-5,
     )
     e = column(free, "control_error_m")
-    assert free.x_end[L.X_INT] == pytest.approx(
+    assert free.x_end[free.system.state_index("pid_integral_v")] == pytest.approx(
         preset.controller.ki_v_per_m_s * np.trapezoid(e, column(free, "time_s")),
         rel=1e-6,
     )
 
 
 # --- the electrode on the workpiece ------------------------------------------------------------------
-def _touching_start(overlap_m: float):
-    """An initial state with the electrode resting on the workpiece, ``overlap_m`` inside it
-    (the few-ulp overlap the contact event location itself leaves), the filter on short circuit."""
-    original = driver.initial_state
-
-    def initial(p: np.ndarray) -> np.ndarray:
-        x0 = original(p)
-        x0[L.X_W] = p[L.P_Z0] + overlap_m
-        x0[L.X_VGF] = p[L.P_VSHORT]
-        x0[L.X_DF] = p[L.P_KC] * (p[L.P_VSHORT] - p[L.P_VREF])
-        return x0
-
-    return initial
-
-
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
 def test_servo_retracts_an_electrode_that_starts_exactly_on_the_workpiece(
-    preset: SystemParams, model: str, monkeypatch: pytest.MonkeyPatch
+    preset: SystemParams, model: str
 ) -> None:
-    monkeypatch.setattr(driver, "initial_state", _touching_start(0.0))
     params = preset.model(model)
-    out = run_kernel(
-        pack(params, "edm"),
+    out = system_for("edm").run(
+        system_for("edm").pack(params),
         5e-3,
         params.solver.replace(rtol=1e-8, atol=1e-11, output_interval_s=1e-5),
+        x0=touching_start(params, 0.0),
     )
     assert column(out, "gap_m")[0] == 0.0, "precondition: the run must start in contact"
-    assert out.status == L.STATUS_OK, out.message
+    assert out.status == STATUS_OK, out.message
     assert (
         column(out, "gap_m")[-1] > 0.0
     )  # short circuit: Vg < Vref, so the servo backs off
@@ -560,19 +545,19 @@ def test_servo_retracts_an_electrode_that_starts_exactly_on_the_workpiece(
 @pytest.mark.parametrize("overlap_m", [1e-18, 1e-15])
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
 def test_servo_retracts_an_electrode_that_starts_a_hair_inside_the_workpiece(
-    preset: SystemParams, model: str, overlap_m: float, monkeypatch: pytest.MonkeyPatch
+    preset: SystemParams, model: str, overlap_m: float
 ) -> None:
     """Regression (fixed in b61443b): a located contact used to leave the gap at about
     -1e-17 m; at release the free-flight guard z - w was then already negative, contact
     re-triggered at zero step length, and the run died with "step size became too small"."""
-    monkeypatch.setattr(driver, "initial_state", _touching_start(overlap_m))
     params = preset.model(model)
-    out = run_kernel(
-        pack(params, "edm"),
+    out = system_for("edm").run(
+        system_for("edm").pack(params),
         5e-3,
         params.solver.replace(rtol=1e-8, atol=1e-11, output_interval_s=1e-5),
+        x0=touching_start(params, overlap_m),
     )
-    assert out.status == L.STATUS_OK, out.message
+    assert out.status == STATUS_OK, out.message
     gap = column(out, "gap_m")
     assert gap.min() >= -overlap_m  # never deeper than where it started
     assert gap[-1] > 0.0
@@ -590,12 +575,12 @@ def test_aggressive_sampled_edm_servo_survives_touching_the_workpiece(
             "controller.sample_period_s": 1e-3,
         }
     ).linear()
-    out = run_kernel(
-        pack(params, "edm"),
+    out = system_for("edm").run(
+        system_for("edm").pack(params),
         0.2,
         params.solver.replace(rtol=1e-8, atol=1e-11, output_interval_s=1e-4),
     )
-    assert out.status == L.STATUS_OK, out.message
+    assert out.status == STATUS_OK, out.message
     assert column(out, "impact_loss_j")[-1] > 0.0, (
         "precondition: the electrode must hit the workpiece"
     )
@@ -604,12 +589,12 @@ def test_aggressive_sampled_edm_servo_survives_touching_the_workpiece(
 
 # --- failures are a status, never NaN traces silently ---------------------------------------------------
 def test_step_budget_exhaustion_is_reported_as_a_status(preset: SystemParams) -> None:
-    out = run_kernel(
-        pack(preset, "edm"),
+    out = system_for("edm").run(
+        system_for("edm").pack(preset),
         0.05,
         preset.solver.replace(max_steps=50, output_interval_s=1e-3),
     )
-    assert out.status == L.STATUS_MAX_STEPS
+    assert out.status == STATUS_MAX_STEPS
     assert "max_steps" in out.message
 
 
@@ -620,19 +605,23 @@ def test_integrator_holds_only_while_integrating_would_push_further_into_the_lim
 ) -> None:
     """Output at +Vlim: a positive error would wind the integrator further (hold); a negative
     error unwinds it, so the integrator must run even though the output is still limited."""
-    from edmsim.solver.kernel import guards, rhs, settle_modes
-
-    p = pack(preset, "servo")
-    x = driver.initial_state(p)
-    x[L.X_THS] = (p[L.P_Z0] - p[L.P_ZREF] - error_m) / p[L.P_R]  # e = z - z_ref = error_m
-    x[L.X_DF] = error_m  # no derivative action
-    x[L.X_INT] = 2.0 * preset.saturation.voltage_limit_v  # far beyond the limit
-    mode = np.array([L.FR_STUCK, L.BL_GAP, L.ST_NONE, L.IN_RUN], dtype=np.int64)
-    ctrl, g, dx = np.zeros(L.N_CTRL), np.zeros(L.N_GUARDS), np.zeros(L.N_STATES)
-    assert settle_modes(x, mode, ctrl, p, g, -1)
-    assert (mode[L.M_INTEGRATOR] == L.IN_HOLD) == held
-    rhs(0.0, x, mode, ctrl, p, dx)
+    system = system_for("servo")
+    mod, p = system.module, system.pack(preset)
+    x = system.initial_state(p)
+    e = preset.experiment
+    radius = preset.drivetrain.lead_m / (2 * np.pi)
+    x[system.state_index("screw_angle_rad")] = (
+        e.initial_electrode_position_m - e.servo_target_position_m - error_m
+    ) / radius  # e = z - z_ref = error_m
+    x[system.state_index("pid_derivative_filter_m")] = error_m  # no derivative action
+    integral = system.state_index("pid_integral_v")
+    x[integral] = 2.0 * preset.saturation.voltage_limit_v  # far beyond the limit
+    mode, mem = np.zeros(system.n_modes, np.int64), np.zeros(system.n_memory)
+    g, dx = np.zeros(system.n_guards), np.zeros(system.n_states)
+    assert mod.start(x, mode, mem, p, g)
+    assert (mode[system.mode_index("integrator")] == IN_HOLD) == held
+    mod.rhs(0.0, x, mode, mem, p, dx)
     expected = 0.0 if held else preset.controller.ki_v_per_m_s * error_m
-    assert dx[L.X_INT] == pytest.approx(expected, rel=1e-12, abs=0.0)
-    guards(x, mode, ctrl, p, g)
-    assert g[L.G_INTEGRATOR] > 0.0  # the mode it settled in is consistent
+    assert dx[integral] == pytest.approx(expected, rel=1e-12, abs=0.0)
+    mod.guards(0.0, x, mode, mem, p, g)
+    assert g[system.guard_index("integrator")] > 0.0  # the mode it settled in is consistent

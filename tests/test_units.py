@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from edmsim import lee2016
-from edmsim.solver.layout import SIGNALS
+from edmsim.experiments import EXPERIMENTS, system_for
 from edmsim.units import Display, display
 
 
@@ -120,7 +120,7 @@ def test_every_signal_and_parameter_with_a_unit_suffix_gets_its_unit() -> None:
     """No name of the solver's signals or of the preset's parameters is shown without a
     unit unless it is dimensionless, a flag or a count."""
     preset = lee2016()
-    names = [name for name, _ in SIGNALS] + [
+    names = [name for e in EXPERIMENTS for name in system_for(e).signal_names] + [
         f"{section.name}.{f.name}"
         for section in dataclasses.fields(preset)
         for f in dataclasses.fields(getattr(preset, section.name))

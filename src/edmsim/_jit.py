@@ -15,3 +15,4 @@ from functools import partial
 from numba import njit
 
 jit = partial(njit, cache=True, nogil=True, error_model="numpy", _nrt=False, fastmath={"contract"})
+inline = partial(jit, inline="always")

@@ -13,16 +13,14 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from .experiments import EXPERIMENTS, Model
+from .experiments import Model, experiment_spec, system_for
 from .metrics import N_METRICS, metric_names
 from .params import ParameterError, SystemParams
-from .solver import layout as L
-from .solver.batch import integrate_batch
-from .solver.driver import initial_state, pack
+from .solver import status as S
 
 __all__ = ["simulate_batch", "STATS_COLUMNS"]
 
-STATS_COLUMNS = L.STATS_NAMES
+STATS_COLUMNS = S.STATS_NAMES
 
 
 def simulate_batch(
@@ -30,32 +28,32 @@ def simulate_batch(
 ) -> pd.DataFrame:
     """Run every variant; one row per variant, in order: metrics, solver statistics and
     ``status`` ("success" or the solver's message). All variants share one solver setting."""
-    if experiment not in EXPERIMENTS:
-        raise ParameterError(f"experiment = {experiment!r} is unknown: choose one of {', '.join(map(repr, EXPERIMENTS))}.")
-    spec = EXPERIMENTS[experiment]
+    spec = experiment_spec(experiment)
     runs = [v.model(model) for v in variants]
     if not runs:
         raise ParameterError("variants = [] is not allowed: give at least one parameter set.")
     solver = runs[0].solver
     if any(r.solver != solver for r in runs):
         raise ParameterError("solver settings differ between variants: a batch shares one [solver] block.")
-    p = np.stack([pack(r, experiment) for r in runs])
-    x0 = np.stack([initial_state(row) for row in p])
+    system = system_for(experiment)
+    p = np.stack([system.pack(r) for r in runs])
+    x0 = np.stack([system.initial_state(row) for row in p])
     n = len(runs)
     metrics = np.empty((n, N_METRICS))
-    stats = np.zeros((n, L.N_STATS), dtype=np.int64)
+    stats = np.zeros((n, S.N_STATS), dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
-    integrate_batch(
+    system.module.integrate_batch(
         p,
         x0,
         np.array([spec.duration_s(r) for r in runs]),
         solver.output_interval_s,
         solver.rtol,
-        solver.atol * np.asarray(L.STATE_SCALES),
+        system.atol(solver),
         solver.max_step_s,
         int(solver.max_steps),
-        L.SIGNAL_INDEX[spec.tracked],
-        L.SIGNAL_INDEX[spec.velocity],
+        system.signal_index(spec.tracked),
+        system.signal_index(spec.velocity),
+        system.signal_index("stop_mode"),
         np.array([spec.initial(r) for r in runs]),
         np.array([spec.reference(r) for r in runs]),
         0.02,
@@ -65,8 +63,8 @@ def simulate_batch(
         status,
     )
     table = pd.DataFrame(metrics, columns=list(metric_names(spec.tracked_unit, spec.velocity_unit)))
-    table["limit_cycle"] = pd.array(np.where(status == L.STATUS_OK, metrics[:, -1] > 0.5, None), dtype="boolean")
+    table["limit_cycle"] = pd.array(np.where(status == S.STATUS_OK, metrics[:, -1] > 0.5, None), dtype="boolean")
     for k, name in enumerate(STATS_COLUMNS):
         table[name] = stats[:, k]
-    table["status"] = [L.STATUS_MESSAGES[int(s)] for s in status]
+    table["status"] = [S.STATUS_MESSAGES[int(s)] for s in status]
     return table

@@ -10,14 +10,20 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 from typing import Literal
 
+from .components import gap_sensor, position_reference, servo_drive, voltage_step
+from .components.base import Component
+from .components.controllers import pid
+from .components.gap_sensor import reference_gap_m
+from .components.process import average
 from .params import ParameterError, SolverParams, SystemParams
 from .result import SimulationError, SimulationResult
-from .solver import layout as L
-from .solver.driver import pack, reference_gap_m, run_kernel
+from .solver.status import STATUS_OK
+from .system import System
 
-__all__ = ["Experiment", "EXPERIMENTS", "simulate", "ideal_open_loop_speed_rad_s"]
+__all__ = ["Experiment", "EXPERIMENTS", "simulate", "system_for", "ideal_open_loop_speed_rad_s"]
 
 Model = Literal["linear", "nonlinear"]
 
@@ -44,9 +50,15 @@ def ideal_open_loop_speed_rad_s(params: SystemParams) -> float:
 
 @dataclass(frozen=True)
 class Experiment:
-    """What an experiment runs, which signal its metrics judge, and what its CSV holds."""
+    """What an experiment runs, which signal its metrics judge, and what its CSV holds.
+
+    Its system is a composition: the servo drive, what drives it (``source``: a voltage
+    step, a position reference, or the gap-voltage sensor), the controller when the source
+    gives an error, and the EDM process when there is a workpiece.
+    """
 
     name: str
+    source: Component
     title: str
     figure: str
     duration_s: Callable[[SystemParams], float]
@@ -64,15 +76,24 @@ class Experiment:
         return _MOTION_COLUMNS + (_PROCESS_COLUMNS if self.has_workpiece else ())
 
     @property
-    def signals(self) -> tuple[str, ...]:
-        """The signals a run of this experiment has (the process ones only with a workpiece)."""
-        names = tuple(name for name, _ in L.SIGNALS)
-        return names if self.has_workpiece else tuple(n for n in names if n not in _PROCESS_COLUMNS)
+    def closed_loop(self) -> bool:
+        """Whether a controller acts on the source's error."""
+        return "control_error_m" in self.source.outputs
+
+    def components(self) -> tuple[Component, ...]:
+        """The components of this experiment's system."""
+        parts = [servo_drive.COMPONENT, self.source]
+        if self.closed_loop:
+            parts.append(pid.COMPONENT)
+        if self.has_workpiece:
+            parts.append(average.COMPONENT)
+        return tuple(parts)
 
 
 EXPERIMENTS: dict[str, Experiment] = {
     "open-loop": Experiment(
         name="open-loop",
+        source=voltage_step.COMPONENT,
         title="Open-loop motor speed after a voltage step",
         figure="Fig. 9",
         duration_s=lambda p: p.experiment.open_loop_duration_s,
@@ -85,6 +106,7 @@ EXPERIMENTS: dict[str, Experiment] = {
     ),
     "servo": Experiment(
         name="servo",
+        source=position_reference.COMPONENT,
         title="Closed-loop PID servo, electrode position",
         figure="Figs. 10-11",
         duration_s=lambda p: p.experiment.servo_duration_s,
@@ -97,6 +119,7 @@ EXPERIMENTS: dict[str, Experiment] = {
     ),
     "edm": Experiment(
         name="edm",
+        source=gap_sensor.COMPONENT,
         title="Complete EDM system, gap from 280 µm to the reference gap",
         figure="Fig. 12",
         duration_s=lambda p: p.experiment.edm_duration_s,
@@ -109,6 +132,19 @@ EXPERIMENTS: dict[str, Experiment] = {
         has_workpiece=True,
     ),
 }
+
+
+def experiment_spec(experiment: str) -> Experiment:
+    """The experiment named ``experiment``, or a one-sentence error."""
+    if experiment not in EXPERIMENTS:
+        raise ParameterError(f"experiment = {experiment!r} is unknown: choose one of {', '.join(map(repr, EXPERIMENTS))}.")
+    return EXPERIMENTS[experiment]
+
+
+@cache
+def system_for(experiment: str) -> System:
+    """The compiled system of ``experiment`` (one per process, built on first use)."""
+    return System(experiment_spec(experiment).components())
 
 
 def simulate(
@@ -124,15 +160,14 @@ def simulate(
     the EDM process equations are the same in both. ``solver`` overrides ``params.solver``.
     Raises :class:`SimulationError` if the integration fails (never returns NaN traces).
     """
-    if experiment not in EXPERIMENTS:
-        raise ParameterError(f"experiment = {experiment!r} is unknown: choose one of {', '.join(map(repr, EXPERIMENTS))}.")
-    spec = EXPERIMENTS[experiment]
+    spec = experiment_spec(experiment)
     run_params = params.model(model)
     solver = solver or run_params.solver
-    run = run_kernel(pack(run_params, experiment), spec.duration_s(run_params), solver)
-    if run.status != L.STATUS_OK:
+    system = system_for(experiment)
+    run = system.run(system.pack(run_params), spec.duration_s(run_params), solver)
+    if run.status != STATUS_OK:
         raise SimulationError(f"{experiment} ({model}) failed at the solver: {run.message}.")
-    signals = {name: run.out[:, L.SIGNAL_INDEX[name]].copy() for name in spec.signals}
+    signals = {name: run.out[:, k].copy() for k, name in enumerate(system.signal_names)}
     return SimulationResult(
         experiment=spec, model=model, params=run_params, solver=solver, signals=signals, stats=run.stats
     )

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from ._jit import jit
-from .solver.layout import ST_BLOCKED
+from .components.servo_drive import ST_BLOCKED
 
 __all__ = ["METRIC_NAMES", "N_METRICS", "metric_names", "metrics_dict", "step_metrics", "step_metrics_kernel"]
 

@@ -19,7 +19,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from .blocks.process import gap_voltage_v
+from .components.process.equations import gap_voltage_v
 
 __all__ = [
     "ParameterError",

@@ -72,7 +72,7 @@ Experiments (section 3)
 
 from __future__ import annotations
 
-from ..blocks.process import gap_for_ignition_delay_m
+from ..components.process.equations import gap_for_ignition_delay_m
 from ..params import (
     BacklashParams,
     DeadZoneParams,

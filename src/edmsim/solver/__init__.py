@@ -1,1 +1,2 @@
-"""Solver: the compiled kernel (``kernel``), its array layout (``layout``) and the driver."""
+"""Solver: the generic hybrid integrator (``hybrid``, written against the ``model``
+interface), status codes (``status``) and the SciPy reference path (``reference``)."""

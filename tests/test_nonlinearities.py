@@ -1,4 +1,4 @@
-"""Static servo nonlinearities (``blocks.nonlinearities``): properties that hold for every
+"""Static servo nonlinearities (``components.nonlinearities``): properties that hold for every
 input, checked with hypothesis, and the hysteresis loop of the ideal backlash (Fig. 6b)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from edmsim.blocks.nonlinearities import (
+from edmsim.components.nonlinearities import (
     backlash_play,
     dead_zone,
     kinetic_friction_nm,

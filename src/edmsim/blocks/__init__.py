@@ -1,1 +1,0 @@
-"""Plant and process blocks as scalar compiled functions (equations of Lee et al. 2016)."""

@@ -1,0 +1,160 @@
+"""What a component declares: its parameters, states, modes, guards, memory, time event,
+input and output wires and recorded signals, all in one place (like a Drake ``LeafSystem``).
+
+A component is a module of small compiled array functions plus one :class:`Component`
+declaration. :mod:`edmsim.system` wires components together by the names of their wires,
+generates the flat array layout from the declarations and one specialised kernel per
+combination. Each compiled function sees only its own slices of the arrays (``x``, ``m``,
+``c``, ``p``: states, modes, memory and parameters, indexed from 0 in declaration order),
+then its inputs as scalars in declaration order, then an output array where it has one:
+
+=====================================================  ============================================
+``outputs(t, x, m, c, p, *feedthrough) -> tuple``      the output wires (``feedthrough``: the inputs
+                                                       they depend on directly, in input order)
+``derivatives(t, x, m, c, p, *inputs, dx)``            ``dx/dt`` of every state, in the current modes
+``guards(t, x, m, c, p, *inputs, g)``                  switching functions: > 0 inside the mode,
+                                                       a crossing below 0 leaves it
+``transition(k, t, x, m, c, p, *inputs)``              the mode change (and state resets) of guard k
+``sample(t, x, m, c, p, *inputs)``                     the time event; sets the next one in ``c[0]``
+``start(x, p, *inputs)``                               the initial state (default: zeros)
+``initialise(t, x, m, c, p, *inputs)``                 modes and memory at the start
+``record(t, x, m, c, p, *inputs, row)``                the recorded signals, into ``row``
+=====================================================  ============================================
+
+Only the functions a declaration implies are required (``derivatives`` with states,
+``guards`` and ``transition`` with guards, ``sample`` with a time event, ``record`` with
+signals, ``outputs`` with output wires); ``start`` and ``initialise`` are optional.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..params import SystemParams
+
+__all__ = ["State", "Mode", "Guard", "Signal", "Input", "Component", "slots"]
+
+
+@dataclass(frozen=True)
+class State:
+    """A continuous state: SI name with its unit, and the scale of its absolute tolerance."""
+
+    name: str
+    description: str
+    scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class Mode:
+    """A discrete mode variable and the names of its values (0, 1, ...)."""
+
+    name: str
+    values: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Guard:
+    """A switching function. ``same_surface``: after its switch the state sits on the same
+    surface (a backlash flank, the integrator clamp), so it reads 0 there within rounding."""
+
+    name: str
+    description: str
+    same_surface: bool = False
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A recorded output signal: SI name with its unit, and what it is."""
+
+    name: str
+    description: str
+
+
+@dataclass(frozen=True)
+class Input:
+    """An input wire. ``default``: its value when no component provides it (None: required)."""
+
+    name: str
+    default: float | None = None
+
+
+@dataclass(frozen=True)
+class Component:
+    """The declaration of one component (see the module docstring for its functions)."""
+
+    name: str
+    module: str
+    description: str
+    params: tuple[str, ...] = ()
+    pack: Callable[[SystemParams], Sequence[float]] = field(default=lambda params: (), repr=False)
+    states: tuple[State, ...] = ()
+    modes: tuple[Mode, ...] = ()
+    guards: tuple[Guard, ...] = ()
+    memory: tuple[str, ...] = ()
+    time_event: bool = False
+    inputs: tuple[Input, ...] = ()
+    feedthrough: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+    signals: tuple[Signal, ...] = ()
+
+    def __post_init__(self) -> None:
+        inputs = [i.name for i in self.inputs]
+        unknown = [name for name in self.feedthrough if name not in inputs]
+        if unknown:
+            raise ValueError(f"component {self.name!r}: feedthrough {unknown} are not among its inputs {inputs}.")
+        for kind, names in (
+            ("params", self.params), ("states", [s.name for s in self.states]), ("modes", [m.name for m in self.modes]),
+            ("guards", [g.name for g in self.guards]), ("memory", self.memory), ("inputs", inputs),
+            ("outputs", self.outputs), ("signals", [s.name for s in self.signals]),
+        ):
+            if len(set(names)) != len(names):
+                raise ValueError(f"component {self.name!r}: its {kind} repeat a name: {list(names)}.")
+        if self.time_event and (not self.memory or self.memory[0] != "next_event_s"):
+            raise ValueError(f"component {self.name!r}: a time event keeps its time in memory slot 0, 'next_event_s'.")
+
+    @property
+    def compiled(self) -> ModuleType:
+        """The module holding the component's compiled functions."""
+        return importlib.import_module(self.module)
+
+    def required_functions(self) -> tuple[str, ...]:
+        """The compiled functions this declaration implies."""
+        needed = []
+        if self.outputs:
+            needed.append("outputs")
+        if self.states:
+            needed.append("derivatives")
+        if self.guards:
+            needed += ["guards", "transition"]
+        if self.time_event:
+            needed.append("sample")
+        if self.signals:
+            needed.append("record")
+        return tuple(needed)
+
+    def packed(self, params: SystemParams) -> list[float]:
+        """The component's parameter slots for ``params``, checked against ``self.params``."""
+        values = [float(v) for v in self.pack(params)]
+        if len(values) != len(self.params):
+            raise ValueError(f"component {self.name!r}: pack gave {len(values)} values for {len(self.params)} params.")
+        return values
+
+
+def slots(declared: Sequence[Any], *names: str) -> tuple[int, ...] | int:
+    """Local indices of ``names`` in a declaration (states, signals, params, ...), by name,
+    so that a component's index constants can never drift from its declaration.
+
+    >>> slots((State("a_m", "a"), State("b_m", "b")), "b_m", "a_m")
+    (1, 0)
+    """
+    order = [d if isinstance(d, str) else d.name for d in declared]
+    missing = [n for n in names if n not in order]
+    if missing:
+        raise ValueError(f"{missing} are not declared; declared: {order}.")
+    indices = tuple(order.index(n) for n in names)
+    return indices[0] if len(indices) == 1 else indices

@@ -1,0 +1,139 @@
+"""PID of eq. (4) of Lee et al. 2016, corrected: ``u = Kp e + Ki int(e) + Kd de/dt`` on an
+error in metres, with a first-order derivative filter and clamping anti-windup at the
+amplifier limit; continuous, or sampled with a zero-order hold.
+
+Continuous: ``u = Kp e + I + Kd (e - x_f) / T_f``, ``dI/dt = Ki e``, ``dx_f/dt = (e - x_f) / T_f``.
+Sampled every ``T_s``: forward-Euler integral and a filtered backward difference,
+``D_k = (T_f D_{k-1} + Kd (e_k - e_{k-1})) / (T_f + T_s)``. The integrator holds while the
+output is limited *and* integrating would push it further into the limit (conditional
+clamping).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from ..._jit import jit
+from ..base import Component, Guard, Input, Mode, State, slots
+from ..nonlinearities import saturation
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ...params import SystemParams
+
+PARAMS = (
+    "kp_v_per_m", "ki_v_per_m_s", "kd_v_s_per_m", "derivative_filter_time_s", "sample_period_s", "saturation_on",
+    "voltage_limit_v",
+)
+KP, KI, KD, TF, TSAMP, SAT_ON, VLIM = slots(PARAMS, *PARAMS)
+STATES = (
+    State("pid_integral_v", "PID integral term"),
+    State("pid_derivative_filter_m", "PID derivative filter state", scale=1e-6),
+)
+X_INT, X_DF = slots(STATES, "pid_integral_v", "pid_derivative_filter_m")
+MODES = (Mode("integrator", ("running", "held")),)
+IN_RUN, IN_HOLD = 0, 1
+MEMORY = ("next_event_s", "output_v", "integral_v", "derivative_v", "previous_error_m")
+C_NEXT, C_U, C_INT, C_DER, C_EPREV = slots(MEMORY, *MEMORY)
+
+
+def pack(params: SystemParams) -> tuple[float, ...]:
+    c, sat = params.controller, params.saturation
+    return (
+        c.kp_v_per_m, c.ki_v_per_m_s, c.kd_v_s_per_m, c.derivative_filter_time_s, c.sample_period_s,
+        float(sat.enabled), sat.voltage_limit_v,
+    )
+
+
+COMPONENT = Component(
+    name="pid",
+    module=__name__,
+    description=__doc__.split(":")[0] + ".",
+    params=PARAMS,
+    pack=pack,
+    states=STATES,
+    modes=MODES,
+    guards=(Guard("integrator", "clamp margin: limit minus |u|, or the error pushing u back", same_surface=True),),
+    memory=MEMORY,
+    time_event=True,
+    inputs=(Input("control_error_m"),),
+    feedthrough=("control_error_m",),
+    outputs=("voltage_cmd_v",),
+)
+
+
+@jit
+def limit(u, p):
+    """The controller output limit (the amplifier's), when saturation is on."""
+    return saturation(u, p[VLIM]) if p[SAT_ON] > 0.5 else u
+
+
+@jit
+def unlimited(x, c, p, e):
+    """The PID sum before the limit (the held output when sampled)."""
+    if p[TSAMP] > 0.0:
+        return c[C_U]
+    return p[KP] * e + x[X_INT] + p[KD] * (e - x[X_DF]) / p[TF]
+
+
+@jit
+def outputs(t, x, m, c, p, e):
+    """The limited voltage command."""
+    return (limit(unlimited(x, c, p, e), p),)
+
+
+@jit
+def derivatives(t, x, m, c, p, e, dx):
+    """Integral (held by the clamp) and derivative filter; frozen when sampled."""
+    if p[TSAMP] == 0.0:
+        dx[X_INT] = 0.0 if m[0] == IN_HOLD else p[KI] * e
+        dx[X_DF] = (e - x[X_DF]) / p[TF]
+    else:
+        dx[X_INT] = 0.0
+        dx[X_DF] = 0.0
+
+
+@jit
+def guards(t, x, m, c, p, e, g):
+    """Clamp: hold while the output is at its limit and integrating would push it further."""
+    g[0] = 1.0
+    if p[SAT_ON] > 0.5 and p[TSAMP] == 0.0:
+        u = unlimited(x, c, p, e)
+        running = max(p[VLIM] - abs(u), -e * u)
+        g[0] = running if m[0] == IN_RUN else -running
+
+
+@jit
+def transition(k, t, x, m, c, p, e):
+    m[0] = IN_HOLD if m[0] == IN_RUN else IN_RUN
+
+
+@jit
+def sample(t, x, m, c, p, e):
+    """One period of the sampled PID (zero-order hold until the next sample)."""
+    ts = p[TSAMP]
+    der = (p[TF] * c[C_DER] + p[KD] * (e - c[C_EPREV])) / (p[TF] + ts)
+    u = p[KP] * e + c[C_INT] + der
+    c[C_U] = limit(u, p)
+    c[C_DER] = der
+    c[C_EPREV] = e
+    if c[C_U] == u or e * u < 0.0:  # clamping: hold while limited and pushing further
+        c[C_INT] += ts * p[KI] * e
+    c[C_NEXT] = t + ts
+
+
+@jit
+def start(x, p, e):
+    """No derivative kick: the filter starts on the initial error."""
+    x[X_DF] = e
+
+
+@jit
+def initialise(t, x, m, c, p, e):
+    """The integrator running; a sampled controller takes its first sample at t."""
+    m[0] = IN_RUN
+    if p[TSAMP] > 0.0:
+        c[C_EPREV] = e
+        sample(t, x, m, c, p, e)
+    else:
+        c[C_NEXT] = math.inf

@@ -1,0 +1,82 @@
+"""The gap-voltage sensor of the EDM loop: eq. (7) seen through a first-order averaging
+filter (time constant ``voltage_filter_time_s``, 0: none), as a real sensor averages over
+pulses, and the controller's error ``e = Kc (V_g,measured - V_ref)`` in metres."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .._jit import jit
+from .base import Component, Input, Signal, State, slots
+from .process.equations import gap_for_ignition_delay_m, gap_voltage_v
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..params import SystemParams
+
+PARAMS = ("voltage_filter_time_s", "control_gain_m_per_v", "reference_voltage_v")
+TVG, KC, VREF = slots(PARAMS, *PARAMS)
+SIGNALS = (
+    Signal("measured_gap_voltage_v", "gap voltage seen by the controller (averaging filter)"),
+    Signal("control_error_m", "controller input error Kc (Vg - Vref)"),
+)
+
+
+def reference_gap_m(params: SystemParams) -> float:
+    """The reference gap: eq. (6) inverted at ``t_d,ref`` (2 us gives 21.13 um)."""
+    pr = params.process
+    return gap_for_ignition_delay_m(pr.reference_ignition_delay_s, pr.breakdown_coefficient, pr.breakdown_exponent)
+
+
+def reference_voltage_v(params: SystemParams) -> float:
+    """``Vref``: eq. (7) at the reference ignition delay."""
+    pr = params.process
+    return gap_voltage_v(
+        pr.reference_ignition_delay_s, pr.open_circuit_voltage_v, pr.arc_voltage_v, pr.pulse_on_time_s, pr.pulse_off_time_s
+    )
+
+
+def pack(params: SystemParams) -> tuple[float, ...]:
+    pr = params.process
+    return (pr.voltage_filter_time_s, pr.control_gain_m_per_v, reference_voltage_v(params))
+
+
+COMPONENT = Component(
+    name="gap_sensor",
+    module=__name__,
+    description=__doc__.split(":")[0] + ".",
+    params=PARAMS,
+    pack=pack,
+    states=(State("measured_gap_voltage_v", "filtered gap voltage"),),
+    inputs=(Input("gap_voltage_v"),),
+    feedthrough=("gap_voltage_v",),
+    outputs=("control_error_m",),
+    signals=SIGNALS,
+)
+
+
+@jit
+def measured(x, p, vg):
+    """The filter's output, or eq. (7) itself without a filter."""
+    return x[0] if p[TVG] > 0.0 else vg
+
+
+@jit
+def outputs(t, x, m, c, p, vg):
+    return (p[KC] * (measured(x, p, vg) - p[VREF]),)
+
+
+@jit
+def derivatives(t, x, m, c, p, vg, dx):
+    dx[0] = (vg - x[0]) / p[TVG] if p[TVG] > 0.0 else 0.0
+
+
+@jit
+def start(x, p, vg):
+    """The filter starts settled on the initial gap voltage."""
+    x[0] = vg
+
+
+@jit
+def record(t, x, m, c, p, vg, row):
+    row[0] = measured(x, p, vg)
+    row[1] = p[KC] * (row[0] - p[VREF])

@@ -1,0 +1,1 @@
+"""EDM process models: the averaged process of eqs. (5)-(7) (``average``)."""

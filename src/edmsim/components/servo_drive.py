@@ -1,0 +1,359 @@
+"""The servo drive, the plant: amplifier (saturation, then the drive dead band of Fig. 5),
+DC motor (eqs. 1-2), shaft friction (eq. 3: viscous, Coulomb, stiction, Stribeck), gear with
+elastic backlash (Fig. 6b), lead screw and ram, and the workpiece as an end stop.
+
+Motor, gear, screw and ram are one mechanical body whenever the gear is rigid or the shaft
+sticks, so their dynamics are one component; the static laws it uses (dead zone,
+saturation, friction curve) are the functions of :mod:`edmsim.components.nonlinearities`.
+
+Every jump of the dynamics is a mode change: the slip direction or the stuck state, the
+backlash gap or a contact side, the electrode free or on the workpiece. Electrode position
+``z = z0 - (p / 2 pi) theta_screw``: positive rotation feeds towards the workpiece.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .._jit import inline, jit
+from .base import Component, Guard, Input, Mode, Signal, State, slots
+from .nonlinearities import dead_zone, kinetic_friction_nm, saturation
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..params import SystemParams
+
+PARAMS = (
+    "armature_resistance_ohm", "armature_inductance_h", "torque_constant_nm_per_a", "back_emf_constant_v_s_per_rad",
+    "rotor_inertia_kg_m2", "viscous_friction_nm_s_per_rad",
+    "coulomb_torque_nm", "breakaway_torque_nm", "stribeck_on", "stribeck_velocity_rad_s",
+    "dead_zone_on", "dead_zone_half_width_v", "saturation_on", "voltage_limit_v",
+    "backlash_on", "backlash_half_width_rad", "contact_stiffness_nm_per_rad", "contact_damping_nm_s_per_rad",
+    "gear_ratio", "screw_inertia_kg_m2", "screw_viscous_friction_nm_s_per_rad", "screw_radius_m", "ram_mass_kg",
+    "initial_electrode_position_m",
+)
+(
+    RA, LA, KT, KE, JM, BM, TC, TS, STRIBECK_ON, WS_STRIBECK, DZ_ON, DZ, SAT_ON, VLIM,
+    BL_ON, BL_B, BL_K, BL_C, N, JS, BS, R, MASS, Z0,
+) = slots(PARAMS, *PARAMS)
+
+STATES = (
+    State("current_a", "armature current"),
+    State("motor_speed_rad_s", "motor speed"),
+    State("motor_angle_rad", "motor angle"),
+    State("screw_speed_rad_s", "lead-screw speed"),
+    State("screw_angle_rad", "lead-screw angle"),
+    State("electrical_energy_j", "electrical input energy"),
+    State("copper_loss_j", "copper loss"),
+    State("friction_loss_j", "friction loss (motor and screw, viscous and dry)"),
+    State("contact_loss_j", "backlash contact damping loss"),
+    State("impact_loss_j", "energy removed by velocity resets (end-stop impact, sticking)"),
+)
+I, WM, THM, WS, THS, EIN, ECU, EFR, ECT, EIMP = slots(STATES, *(s.name for s in STATES))
+
+MODES = (
+    Mode("friction", ("free", "sliding +", "sliding -", "stuck")),
+    Mode("backlash", ("rigid", "gap", "contact +", "contact -")),
+    Mode("stop", ("no workpiece", "gap open", "on the workpiece")),
+)
+M_FRICTION, M_BACKLASH, M_STOP = slots(MODES, "friction", "backlash", "stop")
+FR_FREE, FR_POS, FR_NEG, FR_STUCK = 0, 1, 2, 3
+BL_RIGID, BL_GAP, BL_POS, BL_NEG = 0, 1, 2, 3
+ST_NONE, ST_FREE, ST_BLOCKED = 0, 1, 2
+
+GUARDS = (
+    Guard("friction", "slip speed (sliding) or breakaway margin (stuck)"),
+    Guard("backlash_pos", "positive flank of the backlash gap", same_surface=True),
+    Guard("backlash_neg", "negative flank of the backlash gap", same_surface=True),
+    Guard("stop", "gap (free) or pushing force (on the workpiece)"),
+)
+N_GUARDS = len(GUARDS)
+G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_STOP = slots(GUARDS, "friction", "backlash_pos", "backlash_neg", "stop")
+
+SIGNALS = (
+    Signal("voltage_cmd_v", "controller voltage command"),
+    Signal("motor_voltage_v", "voltage at the motor terminals"),
+    Signal("current_a", "armature current"),
+    Signal("motor_speed_rad_s", "motor speed"),
+    Signal("motor_angle_rad", "motor angle"),
+    Signal("screw_speed_rad_s", "lead-screw speed"),
+    Signal("electrode_position_m", "electrode position z"),
+    Signal("electrode_velocity_m_s", "electrode velocity dz/dt"),
+    Signal("electrical_energy_j", "electrical input energy"),
+    Signal("copper_loss_j", "copper loss"),
+    Signal("friction_loss_j", "friction loss"),
+    Signal("contact_loss_j", "backlash contact loss"),
+    Signal("impact_loss_j", "energy lost at velocity resets"),
+    Signal("kinetic_energy_j", "kinetic energy"),
+    Signal("magnetic_energy_j", "magnetic energy"),
+    Signal("elastic_energy_j", "elastic energy in the gear contact"),
+    Signal("friction_mode", "0 free, 1 sliding +, 2 sliding -, 3 stuck"),
+    Signal("backlash_mode", "0 rigid, 1 gap, 2 contact +, 3 contact -"),
+    Signal("stop_mode", "0 no workpiece, 1 gap open, 2 on the workpiece"),
+)
+(
+    S_UCMD, S_UMOT, S_I, S_WM, S_THM, S_WS, S_Z, S_VZ, S_EIN, S_ECU, S_EFR, S_ECT, S_EIMP, S_EKIN, S_EMAG, S_EEL,
+    S_FMODE, S_BMODE, S_SMODE,
+) = slots(SIGNALS, *(s.name for s in SIGNALS))
+
+
+def pack(params: SystemParams) -> tuple[float, ...]:
+    """Parameter slots (switched-off blocks packed as off; breakaway = Coulomb without stiction)."""
+    m, fr, dz, sat, bl, dt = params.motor, params.friction, params.dead_zone, params.saturation, params.backlash, params.drivetrain
+    coulomb = fr.coulomb_torque_nm if fr.enabled else 0.0
+    breakaway = (fr.breakaway_torque_nm if fr.stiction_enabled else fr.coulomb_torque_nm) if fr.enabled else 0.0
+    return (
+        m.armature_resistance_ohm, m.armature_inductance_h, m.torque_constant_nm_per_a, m.back_emf_constant_v_s_per_rad,
+        m.rotor_inertia_kg_m2, m.viscous_friction_nm_s_per_rad,
+        coulomb, breakaway, float(fr.stiction_enabled and fr.stribeck_enabled), fr.stribeck_velocity_rad_s,
+        float(dz.enabled), dz.half_width_v, float(sat.enabled), sat.voltage_limit_v,
+        float(bl.enabled), bl.half_width_rad, bl.contact_stiffness_nm_per_rad, bl.contact_damping_nm_s_per_rad,
+        dt.gear_ratio, dt.screw_inertia_kg_m2, dt.screw_viscous_friction_nm_s_per_rad, dt.lead_m / (2.0 * math.pi),
+        dt.ram_mass_kg, params.experiment.initial_electrode_position_m,
+    )
+
+
+COMPONENT = Component(
+    name="servo_drive",
+    module=__name__,
+    description=__doc__.split("\n\n")[0],
+    params=PARAMS,
+    pack=pack,
+    states=STATES,
+    modes=MODES,
+    guards=GUARDS,
+    inputs=(Input("voltage_cmd_v"), Input("workpiece_position_m", default=-math.inf)),
+    outputs=("electrode_position_m", "electrode_velocity_m_s", "on_workpiece"),
+    signals=SIGNALS,
+)
+
+
+# --- physics ---------------------------------------------------------------------------------
+@jit
+def electrode_position(x, p):
+    """Electrode position ``z = z0 - (p / 2 pi) theta_screw`` (positive rotation feeds down)."""
+    return p[Z0] - p[R] * x[THS]
+
+
+@jit
+def motor_voltage(u_cmd, p):
+    """Amplifier: saturation, then the drive dead band (Fig. 5)."""
+    v = saturation(u_cmd, p[VLIM]) if p[SAT_ON] > 0.5 else u_cmd
+    if p[DZ_ON] > 0.5:
+        v = dead_zone(v, p[DZ])
+    return v
+
+
+@jit
+def contact_torque(x, m, p):
+    """Gear contact torque at the screw and its damping loss power (pushing-only Kelvin-Voigt)."""
+    bm = m[M_BACKLASH]
+    if bm != BL_POS and bm != BL_NEG:
+        return 0.0, 0.0
+    phi = x[THM] / p[N] - x[THS]
+    dphi = x[WM] / p[N] - x[WS]
+    if bm == BL_POS:
+        defl = phi - p[BL_B]
+        tc = max(p[BL_K] * defl + p[BL_C] * dphi, 0.0)
+    else:
+        defl = phi + p[BL_B]
+        tc = min(p[BL_K] * defl + p[BL_C] * dphi, 0.0)
+    return tc, tc * dphi - p[BL_K] * defl * dphi
+
+
+@jit
+def load_inertia(p):
+    """Inertia at the screw: ``J_screw + m (p / 2 pi)^2``."""
+    return p[JS] + p[MASS] * p[R] * p[R]
+
+
+@jit
+def applied_motor_torque(x, m, p):
+    """Torque on the motor shaft other than its own friction (at rest): ``Kt i - T_c / n``."""
+    return p[KT] * x[I] - contact_torque(x, m, p)[0] / p[N]
+
+
+@jit
+def kinetic_energy(x, m, p):
+    """Kinetic energy of motor, screw and ram (one rigid body without backlash)."""
+    if m[M_BACKLASH] == BL_RIGID:
+        jeq = p[JM] + load_inertia(p) / (p[N] * p[N])
+        return 0.5 * jeq * x[WM] ** 2
+    return 0.5 * p[JM] * x[WM] ** 2 + 0.5 * load_inertia(p) * x[WS] ** 2
+
+
+@jit
+def outputs(t, x, m, c, p):
+    """Electrode position and velocity; 1.0 while the electrode is on the workpiece."""
+    return electrode_position(x, p), -p[R] * x[WS], 1.0 if m[M_STOP] == ST_BLOCKED else 0.0
+
+
+@inline
+def derivatives(t, x, m, c, p, u_cmd, w, dx):
+    """Eqs. (1)-(3) and the drivetrain in the current mode, with the energy accounts."""
+    v = motor_voltage(u_cmd, p)
+    i = x[I]
+    wm = x[WM]
+    n = p[N]
+    fm = m[M_FRICTION]
+    # (1) armature circuit
+    dx[I] = (v - p[RA] * i - p[KE] * wm) / p[LA]
+    # (3) sliding friction with the slip direction of the mode
+    tf = 0.0
+    if fm == FR_POS or fm == FR_NEG:
+        s = 1.0 if fm == FR_POS else -1.0
+        tf = kinetic_friction_nm(wm, s, p[TC], p[TS], p[STRIBECK_ON] > 0.5, p[WS_STRIBECK])
+    blocked = m[M_STOP] == ST_BLOCKED
+    jl = load_inertia(p)
+    pct = 0.0
+    if m[M_BACKLASH] == BL_RIGID:
+        # (2) one rigid body: motor + load reflected through the gear
+        ws = wm / n
+        if fm == FR_STUCK or blocked:
+            dwm = 0.0
+        else:
+            jeq = p[JM] + jl / (n * n)
+            dwm = (p[KT] * i - (p[BM] + p[BS] / (n * n)) * wm - tf) / jeq
+        dx[WM] = dwm
+        dx[THM] = wm
+        dx[WS] = dwm / n
+        dx[THS] = ws
+    else:
+        # (2) two bodies coupled through the backlash contact
+        ws = x[WS]
+        tc, pct = contact_torque(x, m, p)
+        dx[WM] = 0.0 if fm == FR_STUCK else (p[KT] * i - p[BM] * wm - tf - tc / n) / p[JM]
+        dx[THM] = wm
+        dx[WS] = 0.0 if blocked else (tc - p[BS] * ws) / jl
+        dx[THS] = ws
+    dx[EIN] = v * i
+    dx[ECU] = p[RA] * i * i
+    dx[EFR] = (p[BM] * wm + tf) * wm + p[BS] * ws * ws
+    dx[ECT] = pct
+    dx[EIMP] = 0.0
+
+
+@inline
+def guards(t, x, m, c, p, u_cmd, w, g):
+    """Slip speed or breakaway margin, backlash flanks, gap or pushing force."""
+    for k in range(N_GUARDS):
+        g[k] = 1.0
+    fm = m[M_FRICTION]
+    rigid = m[M_BACKLASH] == BL_RIGID
+    blocked = m[M_STOP] == ST_BLOCKED
+    if fm == FR_POS:
+        g[G_FRICTION] = x[WM]
+    elif fm == FR_NEG:
+        g[G_FRICTION] = -x[WM]
+    elif fm == FR_STUCK and not (rigid and blocked):
+        g[G_FRICTION] = p[TS] - abs(applied_motor_torque(x, m, p))
+    if not rigid:
+        phi = x[THM] / p[N] - x[THS]
+        bm = m[M_BACKLASH]
+        if bm == BL_GAP:
+            g[G_BACKLASH_POS] = p[BL_B] - phi
+            g[G_BACKLASH_NEG] = phi + p[BL_B]
+        elif bm == BL_POS:
+            g[G_BACKLASH_POS] = phi - p[BL_B]
+        else:
+            g[G_BACKLASH_NEG] = -(phi + p[BL_B])
+    if m[M_STOP] == ST_FREE:
+        g[G_STOP] = electrode_position(x, p) - w
+    elif blocked:
+        g[G_STOP] = p[KT] * x[I] if rigid else contact_torque(x, m, p)[0]
+
+
+@jit
+def _stop_shaft(x, m, p, motor, screw):
+    """Set speeds to zero; the kinetic energy removed goes to the reset-loss account."""
+    before = kinetic_energy(x, m, p)
+    if m[M_BACKLASH] == BL_RIGID:
+        x[WM] = 0.0
+        x[WS] = 0.0
+    else:
+        if motor:
+            x[WM] = 0.0
+        if screw:
+            x[WS] = 0.0
+    x[EIMP] += before - kinetic_energy(x, m, p)
+
+
+@jit
+def _touch(x, p, w):
+    """Put the electrode exactly on the workpiece surface (gap 0, never below): the located
+    contact is off by rounding, and a gap of -1e-17 m would re-trigger contact at release."""
+    x[THS] = (p[Z0] - w) / p[R]
+    while electrode_position(x, p) - w < 0.0:
+        x[THS] = np.nextafter(x[THS], -np.inf)
+
+
+@jit
+def transition(k, t, x, m, c, p, u_cmd, w):
+    """The mode change of guard ``k`` at a located crossing, with its state resets."""
+    if k == G_FRICTION:
+        fm = m[M_FRICTION]
+        if fm == FR_POS or fm == FR_NEG:
+            _stop_shaft(x, m, p, True, False)
+            ta = applied_motor_torque(x, m, p)
+            if abs(ta) <= p[TS]:
+                m[M_FRICTION] = FR_STUCK
+            else:
+                m[M_FRICTION] = FR_POS if ta > 0.0 else FR_NEG
+        else:  # breakaway from stuck
+            m[M_FRICTION] = FR_POS if applied_motor_torque(x, m, p) > 0.0 else FR_NEG
+    elif k == G_BACKLASH_POS:
+        m[M_BACKLASH] = BL_POS if m[M_BACKLASH] == BL_GAP else BL_GAP
+    elif k == G_BACKLASH_NEG:
+        m[M_BACKLASH] = BL_NEG if m[M_BACKLASH] == BL_GAP else BL_GAP
+    elif k == G_STOP:
+        if m[M_STOP] == ST_FREE:  # electrode reaches the workpiece: inelastic stop
+            _stop_shaft(x, m, p, False, True)
+            _touch(x, p, w)
+            m[M_STOP] = ST_BLOCKED
+            if m[M_BACKLASH] == BL_RIGID and m[M_FRICTION] != FR_FREE:
+                m[M_FRICTION] = FR_STUCK
+        else:
+            m[M_STOP] = ST_FREE
+
+
+@jit
+def initialise(t, x, m, c, p, u_cmd, w):
+    """A shaft at rest with dry friction starts stuck; the gear in the middle of its
+    backlash; the stop free when there is a workpiece (a finite surface position)."""
+    if p[TS] > 0.0:
+        m[M_FRICTION] = FR_STUCK if x[WM] == 0.0 else (FR_POS if x[WM] > 0.0 else FR_NEG)
+    else:
+        m[M_FRICTION] = FR_FREE
+    m[M_BACKLASH] = BL_GAP if p[BL_ON] > 0.5 else BL_RIGID
+    m[M_STOP] = ST_NONE if math.isinf(w) else ST_FREE
+
+
+@jit
+def record(t, x, m, c, p, u_cmd, w, row):
+    """The signals of :data:`SIGNALS`."""
+    row[S_UCMD] = u_cmd
+    row[S_UMOT] = motor_voltage(u_cmd, p)
+    row[S_I] = x[I]
+    row[S_WM] = x[WM]
+    row[S_THM] = x[THM]
+    row[S_WS] = x[WS]
+    row[S_Z] = electrode_position(x, p)
+    row[S_VZ] = -p[R] * x[WS]
+    row[S_EIN] = x[EIN]
+    row[S_ECU] = x[ECU]
+    row[S_EFR] = x[EFR]
+    row[S_ECT] = x[ECT]
+    row[S_EIMP] = x[EIMP]
+    row[S_EKIN] = kinetic_energy(x, m, p)
+    row[S_EMAG] = 0.5 * p[LA] * x[I] ** 2
+    eel = 0.0
+    if m[M_BACKLASH] == BL_POS or m[M_BACKLASH] == BL_NEG:
+        defl = abs(x[THM] / p[N] - x[THS]) - p[BL_B]
+        if defl > 0.0:
+            eel = 0.5 * p[BL_K] * defl * defl
+    row[S_EEL] = eel
+    row[S_FMODE] = m[M_FRICTION]
+    row[S_BMODE] = m[M_BACKLASH]
+    row[S_SMODE] = m[M_STOP]

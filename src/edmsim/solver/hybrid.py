@@ -1,0 +1,302 @@
+"""The generic hybrid integrator: adaptive Dormand-Prince 5(4) with event location, and
+the event semantics (locate, transition, settle, sample) written once for every model.
+
+Switching is handled honestly (MODEL.md, "Things already learned"): every jump of the
+right-hand side is a change of *mode*; the mode is held fixed during a step, and a step
+that crosses a guard is cut back to the located crossing, where the mode changes. So no
+step straddles a discontinuity. Time events (a sampled controller's period) end a step
+exactly at their instant.
+
+This file is a template: it is written against the interface of :mod:`.model`, and
+:mod:`edmsim.system` appends its source to each generated system module (the lines
+between the ``model`` markers are dropped there), so that numba compiles one kernel per
+combination of components, with every model function inlined, and caches it on disk.
+It therefore uses absolute imports only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from edmsim._jit import jit
+from edmsim.metrics import N_METRICS, step_metrics_kernel
+from edmsim.solver.status import (
+    N_STATS, ST_EVENTS, ST_REJECTED, ST_RHS, ST_STEPS, STATUS_MAX_STEPS, STATUS_NOT_FINITE, STATUS_OK,
+    STATUS_STEP_TOO_SMALL, STATUS_TOO_MANY_EVENTS,
+)
+
+# <model>
+from edmsim.solver.model import (
+    N_GUARDS, N_MEMORY, N_MODES, N_SIGNALS, N_STATES, guards, initialise, next_event_s, record, rhs, sample,
+    transition,
+)
+# </model>
+
+# Dormand-Prince 5(4) tableau
+A21 = 1.0 / 5.0
+A31, A32 = 3.0 / 40.0, 9.0 / 40.0
+A41, A42, A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+A51, A52, A53, A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+A61, A62, A63, A64, A65 = 9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0
+B1, B3, B4, B5, B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+E1, E3, E4, E5, E6, E7 = (
+    71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0,
+)
+C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
+
+MAX_EVENTS = 200_000
+MAX_SETTLE = 8  # transitions at one instant before the modes are called inconsistent
+N_WORK = 12  # scratch rows of the integrator
+
+
+@jit
+def settle_modes(t, x, mode, mem, p, g, skip):
+    """Apply every transition whose guard is already violated (other than ``skip``);
+    False if the modes still disagree with the state after ``MAX_SETTLE`` transitions."""
+    for _ in range(MAX_SETTLE):
+        guards(t, x, mode, mem, p, g)
+        changed = False
+        for k in range(N_GUARDS):
+            if k != skip and g[k] < 0.0:
+                transition(k, t, x, mode, mem, p)
+                changed = True
+                break
+        if not changed:
+            return True
+    return False
+
+
+@jit
+def start(x, mode, mem, p, g):
+    """Modes and memory at t = 0 from the state ``x``, settled; False if inconsistent."""
+    initialise(0.0, x, mode, mem, p)
+    return settle_modes(0.0, x, mode, mem, p, g, -1)
+
+
+@jit
+def _dp_step(t, y, f0, h, mode, mem, p, k2, k3, k4, k5, k6, f1, tmp, y1, err):
+    """One Dormand-Prince 5(4) step from ``(t, y)`` with ``f0 = f(t, y)``; FSAL ``f1 = f(t+h, y1)``."""
+    ns = y.shape[0]
+    for j in range(ns):
+        tmp[j] = y[j] + h * A21 * f0[j]
+    rhs(t + C2 * h, tmp, mode, mem, p, k2)
+    for j in range(ns):
+        tmp[j] = y[j] + h * (A31 * f0[j] + A32 * k2[j])
+    rhs(t + C3 * h, tmp, mode, mem, p, k3)
+    for j in range(ns):
+        tmp[j] = y[j] + h * (A41 * f0[j] + A42 * k2[j] + A43 * k3[j])
+    rhs(t + C4 * h, tmp, mode, mem, p, k4)
+    for j in range(ns):
+        tmp[j] = y[j] + h * (A51 * f0[j] + A52 * k2[j] + A53 * k3[j] + A54 * k4[j])
+    rhs(t + C5 * h, tmp, mode, mem, p, k5)
+    for j in range(ns):
+        tmp[j] = y[j] + h * (A61 * f0[j] + A62 * k2[j] + A63 * k3[j] + A64 * k4[j] + A65 * k5[j])
+    rhs(t + h, tmp, mode, mem, p, k6)
+    for j in range(ns):
+        y1[j] = y[j] + h * (B1 * f0[j] + B3 * k3[j] + B4 * k4[j] + B5 * k5[j] + B6 * k6[j])
+    rhs(t + h, y1, mode, mem, p, f1)
+    for j in range(ns):
+        err[j] = h * (E1 * f0[j] + E3 * k3[j] + E4 * k4[j] + E5 * k5[j] + E6 * k6[j] + E7 * f1[j])
+
+
+@jit
+def _hermite(y0, f0, y1, f1, h, s, out):
+    """Cubic Hermite interpolant on a step, at fraction ``s`` in [0, 1]."""
+    s2 = s * s
+    s3 = s2 * s
+    h00 = 2.0 * s3 - 3.0 * s2 + 1.0
+    h10 = s3 - 2.0 * s2 + s
+    h01 = -2.0 * s3 + 3.0 * s2
+    h11 = s3 - s2
+    for j in range(y0.shape[0]):
+        out[j] = h00 * y0[j] + h10 * h * f0[j] + h01 * y1[j] + h11 * h * f1[j]
+
+
+@jit
+def _locate(k, t, y0, f0, y1, f1, h, mode, mem, p, tmp, g):
+    """Fraction of the step where guard ``k`` first goes below zero (bisection, right end)."""
+    lo, hi = 0.0, 1.0
+    _hermite(y0, f0, y1, f1, h, 0.0, tmp)
+    guards(t, tmp, mode, mem, p, g)
+    if g[k] < 0.0:
+        return 0.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        _hermite(y0, f0, y1, f1, h, mid, tmp)
+        guards(t + mid * h, tmp, mode, mem, p, g)
+        if g[k] < 0.0:
+            hi = mid
+        else:
+            lo = mid
+        if (hi - lo) * h < 1e-15:
+            break
+    return hi
+
+
+@jit
+def output_rows(duration_s, interval_s):
+    """Rows of output for a run: one every ``interval_s`` from 0 to ``duration_s``."""
+    return int(math.floor(duration_s / interval_s + 1e-9)) + 1
+
+
+@jit
+def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats, work, mode, mem, g):
+    """Integrate the system from ``x0`` at t = 0 to ``t_end``; returns the status code.
+
+    The caller provides every buffer (so that this loop needs no reference counting):
+    ``out`` (n_out, N_SIGNALS) receives one row of signals every ``dt_out`` (cubic Hermite
+    interpolation inside steps that never cross a switch), ``stats`` (N_STATS) zeros,
+    ``work`` (N_WORK, N_STATES) scratch whose row 0 holds the final state, ``mode``
+    (N_MODES) zeros, ``mem`` (N_MEMORY) zeros and ``g`` (2, N_GUARDS) scratch.
+    """
+    ns = N_STATES
+    n_out = out.shape[0]
+    for j in range(ns):
+        work[0, j] = x0[j]
+    y, f0, k2, k3, k4, k5, k6 = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
+    f1, tmp, y1, err, yi = work[7], work[8], work[9], work[10], work[11]
+    g_end, g_tmp = g[0], g[1]
+
+    if not start(y, mode, mem, p, g_tmp):
+        return STATUS_TOO_MANY_EVENTS
+    t = 0.0
+    record(t, y, mode, mem, p, out, 0)
+    k_out = 1
+    rhs(t, y, mode, mem, p, f0)
+    stats[ST_RHS] += 1
+    h = min(max_step, 1e-7, t_end)
+    status = STATUS_OK
+    while t < t_end * (1.0 - 1e-14):
+        if stats[ST_STEPS] + stats[ST_REJECTED] >= max_steps:
+            status = STATUS_MAX_STEPS
+            break
+        if stats[ST_EVENTS] >= MAX_EVENTS:
+            status = STATUS_TOO_MANY_EVENTS
+            break
+        # stop exactly at the next time event (a sample instant) or the end
+        t_stop = min(t_end, next_event_s(mem))
+        h = min(h, max_step)
+        h_prop = h
+        hit = False
+        if t + h >= t_stop * (1.0 - 1e-13):
+            h = t_stop - t
+            hit = True
+        if h <= 1e-15 * max(1.0, t) and not hit:
+            status = STATUS_STEP_TOO_SMALL
+            break
+        _dp_step(t, y, f0, h, mode, mem, p, k2, k3, k4, k5, k6, f1, tmp, y1, err)
+        stats[ST_RHS] += 6
+        sq = 0.0  # mean square of the scaled error estimate (RMS norm squared)
+        for j in range(ns):
+            r = err[j] / (atol[j] + rtol * max(abs(y[j]), abs(y1[j])))
+            sq += r * r
+        sq /= ns
+        if not math.isfinite(sq):
+            stats[ST_REJECTED] += 1
+            h *= 0.1
+            continue
+        # step-size controller h_new = h * 0.9 * err^(-1/5), with err = sqrt(sq)
+        factor = 5.0 if sq == 0.0 else min(5.0, max(0.2, 0.9 * sq**-0.1))
+        if sq > 1.0:
+            stats[ST_REJECTED] += 1
+            h *= factor
+            continue
+        stats[ST_STEPS] += 1
+        # events inside the step: the earliest guard crossing wins
+        guards(t + h, y1, mode, mem, p, g_end)
+        k_ev = -1
+        s_ev = 2.0
+        for k in range(N_GUARDS):
+            if g_end[k] < 0.0:
+                s = _locate(k, t, y, f0, y1, f1, h, mode, mem, p, tmp, g_tmp)
+                if s < s_ev:
+                    s_ev = s
+                    k_ev = k
+        if k_ev >= 0:
+            hit = False
+            h_ev = s_ev * h
+            if h_ev > 0.0:
+                _dp_step(t, y, f0, h_ev, mode, mem, p, k2, k3, k4, k5, k6, f1, tmp, y1, err)
+                stats[ST_RHS] += 6
+            else:
+                for j in range(ns):
+                    y1[j] = y[j]
+                    f1[j] = f0[j]
+            h_done = h_ev
+        else:
+            h_done = h
+        t_new = t_stop if hit else t + h_done
+        # outputs inside (t, t_new]
+        while k_out < n_out and k_out * dt_out <= t_new * (1.0 + 1e-13):
+            tk = k_out * dt_out
+            s = (tk - t) / h_done if h_done > 0.0 else 1.0
+            _hermite(y, f0, y1, f1, h_done, min(max(s, 0.0), 1.0), yi)
+            record(tk, yi, mode, mem, p, out, k_out)
+            k_out += 1
+        for j in range(ns):
+            y[j] = y1[j]
+            f0[j] = f1[j]
+            if not math.isfinite(y[j]):
+                status = STATUS_NOT_FINITE
+        if status != STATUS_OK:
+            break
+        t = t_new
+        recompute = False
+        if k_ev >= 0:
+            stats[ST_EVENTS] += 1
+            transition(k_ev, t, y, mode, mem, p)
+            if not settle_modes(t, y, mode, mem, p, g_tmp, k_ev):
+                status = STATUS_TOO_MANY_EVENTS
+                break
+            recompute = True
+        if t >= next_event_s(mem) * (1.0 - 1e-13):
+            sample(t, y, mode, mem, p)
+            recompute = True
+        if recompute:
+            rhs(t, y, mode, mem, p, f0)
+            stats[ST_RHS] += 1
+        if k_ev >= 0:
+            h = max(h_done, 0.5 * h)
+        else:
+            h = h_prop if hit else h * factor
+    if status == STATUS_OK:
+        while k_out < n_out:  # rounding at the very end: the final state
+            record(k_out * dt_out, y, mode, mem, p, out, k_out)
+            k_out += 1
+    return status
+
+
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
+def integrate_batch(
+    p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, tracked, velocity, stop_mode, initial, reference, band,
+    tail, metrics, stats, status,
+):
+    """Run variant ``v`` (row ``p[v]``, start ``x0[v]``, duration ``t_end[v]``) in parallel
+    over the cores, through :func:`integrate` and the metrics function of a single run, and
+    fill ``metrics[v]`` (N_METRICS), ``stats[v]`` (N_STATS) and ``status[v]``. The signal
+    columns ``tracked``, ``velocity`` and ``stop_mode`` feed the metrics (time is column 0)."""
+    for v in prange(p.shape[0]):
+        n_out = output_rows(t_end[v], dt_out)
+        out = np.full((n_out, N_SIGNALS), np.nan)
+        work = np.zeros((N_WORK, N_STATES))
+        mode = np.zeros(max(N_MODES, 1), dtype=np.int64)
+        mem = np.zeros(max(N_MEMORY, 1))
+        g = np.zeros((2, max(N_GUARDS, 1)))
+        status[v] = integrate(
+            p[v], x0[v], t_end[v], dt_out, rtol, atol, max_step, max_steps, out, stats[v], work, mode, mem, g
+        )
+        if status[v] == STATUS_OK:
+            time_s = out[:, 0].copy()
+            signal = out[:, tracked].copy()
+            speed = out[:, velocity].copy()
+            stops = out[:, stop_mode].copy()
+            step_metrics_kernel(time_s, signal, speed, stops, initial[v], reference[v], band, tail, metrics[v])
+        else:
+            for k in range(N_METRICS):
+                metrics[v, k] = math.nan
+
+
+__all__ = ["N_STATS", "N_WORK", "integrate", "integrate_batch", "output_rows", "settle_modes", "start"]

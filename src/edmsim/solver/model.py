@@ -1,0 +1,63 @@
+"""The interface between a composed model and the generic integrator (:mod:`.hybrid`).
+
+:mod:`edmsim.system` generates, for each combination of components, one module that
+defines every name below for the whole system (flat arrays, the layout generated from the
+components' declarations) and then holds the integrator's source, so that numba compiles
+and caches one specialised kernel per combination. This module only documents the
+interface, so that :mod:`.hybrid` reads (and type-checks) on its own; its functions are
+never compiled.
+
+Arrays: ``x`` states (float), ``mode`` modes (int64), ``mem`` memory, i.e. discrete state
+such as a sampled controller's held output, and next event times (float), ``p``
+parameters (float).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+N_STATES = 0
+N_MODES = 0
+N_MEMORY = 0
+N_GUARDS = 0
+N_SIGNALS = 0
+"""Sizes of the state, mode, memory and guard vectors, and signals per output row."""
+
+
+def _interface(*args: Any) -> Any:
+    raise NotImplementedError("edmsim.solver.model is an interface; edmsim.system generates its implementations.")
+
+
+def rhs(t: float, x: Any, mode: Any, mem: Any, p: Any, dx: Any) -> None:
+    """``dx = f(t, x)`` in the current modes (smooth inside a mode)."""
+    _interface()
+
+
+def guards(t: float, x: Any, mode: Any, mem: Any, p: Any, g: Any) -> None:
+    """Every switching function: > 0 inside the current modes; a crossing below 0 leaves them."""
+    _interface()
+
+
+def transition(k: int, t: float, x: Any, mode: Any, mem: Any, p: Any) -> None:
+    """The mode change (and state resets) of guard ``k``."""
+    _interface()
+
+
+def next_event_s(mem: Any) -> float:
+    """The earliest pending time event (inf: none)."""
+    return _interface()
+
+
+def sample(t: float, x: Any, mode: Any, mem: Any, p: Any) -> None:
+    """Run every time event due at ``t`` (each sets its next time)."""
+    _interface()
+
+
+def initialise(t: float, x: Any, mode: Any, mem: Any, p: Any) -> None:
+    """Modes and memory at the start, from the initial state."""
+    _interface()
+
+
+def record(t: float, x: Any, mode: Any, mem: Any, p: Any, out: Any, row: int) -> None:
+    """Output row ``row`` of ``out`` (time first, then every component's signals)."""
+    _interface()

@@ -1,0 +1,185 @@
+"""The composed systems (``edmsim.system``): the layout comes from the components'
+declarations, each compiled function writes exactly its own slots, wiring mistakes are
+refused, the generated kernel is cached on disk, and the generic integrator solves a hybrid
+system that has nothing to do with EDM to its analytic answer."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import _ball
+import numpy as np
+import pytest
+
+from edmsim import lee2016
+from edmsim.components.base import Component, Input, State, slots
+from edmsim.experiments import EXPERIMENTS, system_for
+from edmsim.system import System, WiringError
+
+SENTINEL = -123456.789
+
+
+@pytest.mark.parametrize("experiment", list(EXPERIMENTS))
+def test_layout_is_the_concatenation_of_the_declarations(experiment: str) -> None:
+    system = system_for(experiment)
+    assert system.state_names == tuple(s.name for c in system.components for s in c.states)
+    assert system.signal_names == ("time_s",) + tuple(s.name for c in system.components for s in c.signals)
+    assert len(system.pack(lee2016())) == system.n_params == len(system.param_names)
+    ends = {part: 0 for part in ("x", "mode", "mem", "p", "guards")}
+    ends["signals"] = 1
+    for c in system.components:  # contiguous slices, in evaluation order, sized as declared
+        s = system.slices[c.name]
+        sizes = {"x": len(c.states), "mode": len(c.modes), "mem": len(c.memory), "p": len(c.params),
+                 "guards": len(c.guards), "signals": len(c.signals)}
+        for part, size in sizes.items():
+            assert getattr(s, part) == (ends[part], ends[part] + size), (c.name, part)
+            ends[part] += size
+
+
+def _state_in_motion(experiment: str):
+    """A mid-run state of the nonlinear system (every mode has been visited by then)."""
+    system = system_for(experiment)
+    params = lee2016()
+    p = system.pack(params)
+    run = system.run(p, 0.03, params.solver)
+    x = run.x_end
+    mode, mem = np.zeros(max(system.n_modes, 1), np.int64), np.zeros(max(system.n_memory, 1))
+    assert system.module.start(x, mode, mem, p, np.zeros(max(system.n_guards, 1)))
+    return system, x, mode, mem, p
+
+
+@pytest.mark.parametrize("experiment", list(EXPERIMENTS))
+def test_each_component_writes_all_of_its_slots_and_nothing_else(experiment: str) -> None:
+    """A stale layout (a component writing a slot it did not declare, or leaving one out)
+    shows as a sentinel overwritten outside its slice or left inside it."""
+    system, x, mode, mem, p = _state_in_motion(experiment)
+    wires = dict(zip(system.wires, system.module._wires(0.03, x, mode, mem, p)))
+    for c in system.components:
+        s = system.slices[c.name]
+        args = (0.03, x[slice(*s.x)], mode[slice(*s.mode)], mem[slice(*s.mem)], p[slice(*s.p)])
+        inputs = tuple(wires.get(i.name, i.default) for i in c.inputs)
+        for fn, size in (("derivatives", len(c.states)), ("guards", len(c.guards)), ("record", len(c.signals))):
+            if not size:
+                continue
+            padded = np.full(size + 4, SENTINEL)
+            getattr(c.compiled, fn)(*args, *inputs, padded[2:-2])
+            assert np.all(padded[:2] == SENTINEL) and np.all(padded[-2:] == SENTINEL), (c.name, fn)
+            assert not np.any(padded[2:-2] == SENTINEL), (c.name, fn, padded[2:-2])
+            assert np.all(np.isfinite(padded)), (c.name, fn)
+
+
+@pytest.mark.parametrize("experiment", list(EXPERIMENTS))
+def test_the_system_functions_fill_every_slot(experiment: str) -> None:
+    system, x, mode, mem, p = _state_in_motion(experiment)
+    dx, g = np.full(system.n_states, np.nan), np.full(system.n_guards, np.nan)
+    out = np.full((1, system.n_signals), np.nan)
+    system.module.rhs(0.03, x, mode, mem, p, dx)
+    system.module.guards(0.03, x, mode, mem, p, g)
+    system.module.record(0.03, x, mode, mem, p, out, 0)
+    assert np.all(np.isfinite(dx)) and np.all(np.isfinite(g)) and np.all(np.isfinite(out))
+
+
+def test_slot_constants_follow_the_declaration_by_name() -> None:
+    states = (State("a_m", "a"), State("b_m", "b"))
+    assert slots(states, "b_m", "a_m") == (1, 0)
+    with pytest.raises(ValueError, match="not declared"):
+        slots(states, "c_m")
+
+
+def _part(name: str, inputs: tuple[str, ...] = (), outputs: tuple[str, ...] = (), feed: bool = True) -> Component:
+    return Component(
+        name=name, module="tests._none", description=name, inputs=tuple(Input(i) for i in inputs),
+        feedthrough=inputs if feed else (), outputs=outputs,
+    )
+
+
+def test_a_wire_with_two_providers_is_refused() -> None:
+    with pytest.raises(WiringError, match="'u' is an output of both 'a' and 'b'"):
+        System([_part("a", outputs=("u",)), _part("b", outputs=("u",))])
+
+
+def test_a_required_wire_that_nobody_provides_is_refused() -> None:
+    with pytest.raises(WiringError, match="needs the wire 'e'"):
+        System([_part("a", inputs=("e",), outputs=("u",))])
+
+
+def test_an_algebraic_loop_is_refused_and_the_same_loop_through_a_state_is_not() -> None:
+    with pytest.raises(WiringError, match="algebraic loop"):
+        System([_part("a", inputs=("y",), outputs=("u",)), _part("b", inputs=("u",), outputs=("y",))])
+    # the plant's output is its state: no direct feedthrough, no loop
+    ok = System([_part("a", inputs=("y",), outputs=("u",)), _part("b", inputs=("u",), outputs=("y",), feed=False)])
+    assert [c.name for c in ok.components] == ["b", "a"]
+
+
+def test_one_generated_module_per_combination_named_by_its_sources() -> None:
+    servo = system_for("servo")
+    again = System(EXPERIMENTS["servo"].components())
+    assert again.module is servo.module  # same combination, same kernel
+    assert system_for("edm").module is not servo.module
+    path = Path(servo.module.__file__)
+    assert path.name.startswith("edmsim_system_") and path.read_text(encoding="utf-8") == servo.source()
+
+
+def test_a_fresh_process_loads_the_compiled_kernel_from_the_disk_cache() -> None:
+    system_for("servo").module.integrate  # noqa: B018 - compiled (and cached) by the earlier tests
+    code = textwrap.dedent(
+        """
+        import edmsim
+        from edmsim.experiments import system_for
+        edmsim.simulate(edmsim.lee2016(), "servo")
+        stats = system_for("servo").module.integrate.stats
+        print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))
+        """
+    )
+    hits, misses = map(int, subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                           check=True).stdout.split())
+    assert (hits, misses) == (1, 0)
+
+
+# --- the generic integrator on a system it was not written for ---------------------------------------
+def _ball_run(duration_s: float, rtol: float):
+    system = System([_ball.COMPONENT])
+    solver = lee2016().solver.replace(rtol=rtol, atol=rtol * 1e-3, output_interval_s=1e-3, max_step_s=1e-2)
+    run = system.run(system.pack(lee2016()), duration_s, solver)
+    assert run.status == 0, run.message
+    return run
+
+
+def _ball_analytic(t: float, h0: float = 1.0, e: float = 0.8, g: float = _ball.GRAVITY_M_S2):
+    """Height and impacts of the bouncing ball at time t (free fall between impacts)."""
+    t_hit, v, impacts = math.sqrt(2 * h0 / g), math.sqrt(2 * g * h0), 0
+    if t < t_hit:
+        return h0 - 0.5 * g * t * t, 0
+    while True:
+        impacts += 1
+        v *= e  # speed just after the impact
+        flight = 2 * v / g
+        if t < t_hit + flight:
+            s = t - t_hit
+            return v * s - 0.5 * g * s * s, impacts
+        t_hit += flight
+
+
+@pytest.mark.parametrize("rtol", [1e-6, 1e-9])
+def test_bouncing_ball_meets_the_floor_at_the_analytic_impact_times(rtol: float) -> None:
+    run = _ball_run(3.0, rtol)
+    t = run.column("time_s")
+    height = run.column("height_m")
+    expected = np.array([_ball_analytic(tk)[0] for tk in t])
+    assert np.max(np.abs(height - expected)) <= 100 * rtol
+    assert run.stats["events"] == _ball_analytic(3.0)[1]
+    assert height.min() >= -1e-12  # never through the floor
+
+
+def test_time_events_fire_exactly_once_per_period() -> None:
+    """Events at t = 0, 0.01, 0.02, ...; an output row at an event instant holds the value
+    just before the event (its left limit), so a row at t shows the events strictly before t."""
+    run = _ball_run(1.0, 1e-8)
+    samples = run.column("samples")
+    t = run.column("time_s")
+    assert samples[-1] == 100  # 0, 0.01, ..., 0.99; the event at 1.0 is the run's last act
+    assert np.all(samples == np.ceil(t / 0.01 - 1e-9))
