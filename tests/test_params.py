@@ -104,14 +104,16 @@ def _assert_names_field_and_value(
     assert "\n" not in message and message.endswith("."), message
 
 
-def test_every_numeric_and_boolean_field_has_a_physical_rule_here() -> None:
-    for section, cls in BLOCKS.items():
-        names = {f.name for f in dataclasses.fields(cls)}
+def test_every_numeric_and_boolean_field_has_a_physical_rule_here(preset: SystemParams) -> None:
+    for section in BLOCKS:
+        names = {f.name for f in dataclasses.fields(getattr(preset, section))}
         covered = set(PHYSICAL_SIGN.get(section, {})) | set(
             BOOL_FIELDS.get(section, ())
         )
         if section == "process":
             covered |= {"sparking_frequency"}
+        if section == "controller":
+            covered |= {"kind"}
         assert names == covered, (
             f"[{section}] fields without a rule in this test: {names ^ covered}"
         )
@@ -304,5 +306,5 @@ def test_linear_switches_off_friction_dead_zone_saturation_and_backlash_only(
 def test_to_dict_has_every_section_and_field(preset: SystemParams) -> None:
     doc = preset.to_dict()
     assert set(doc) == set(BLOCKS)
-    for name, cls in BLOCKS.items():
-        assert set(doc[name]) == {f.name for f in dataclasses.fields(cls)}
+    for name in BLOCKS:
+        assert set(doc[name]) == {f.name for f in dataclasses.fields(getattr(preset, name))}

@@ -8,6 +8,7 @@ True
 
 from __future__ import annotations
 
+from .components.controllers.pid import PIDParams
 from .config import load_config, parse_config, to_toml
 from .experiments import EXPERIMENTS, Experiment, simulate
 from .params import (
@@ -16,9 +17,9 @@ from .params import (
     DrivetrainParams,
     ExperimentParams,
     FrictionParams,
+    ControllerParams,
     MotorParams,
     ParameterError,
-    PIDParams,
     ProcessParams,
     SaturationParams,
     SolverParams,
@@ -37,6 +38,7 @@ __all__ = [
     "ExperimentParams",
     "FrictionParams",
     "MotorParams",
+    "ControllerParams",
     "PIDParams",
     "ParameterError",
     "ProcessParams",

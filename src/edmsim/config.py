@@ -47,14 +47,17 @@ def parse_config(doc: dict[str, Any], source: str = "config") -> SystemParams:
             raise ParameterError(f"{source}: unknown key {section!r}; allowed top-level keys are {allowed}.")
         if not isinstance(values, dict):
             raise ParameterError(f"{source}: {section} = {values!r} has the wrong type: expected a table [{section}].")
-        names = {f.name for f in dataclasses.fields(BLOCKS[section])}
+        try:
+            names = {f.name for f in dataclasses.fields(base.block_class(section, values.get("kind")))}
+        except ParameterError as err:
+            raise ParameterError(f"{source}: {err}") from None
         for key in values:
             if key not in names:
                 raise ParameterError(
                     f"{source}: unknown key '{section}.{key}'; allowed keys in [{section}] are {', '.join(sorted(names))}."
                 )
         try:
-            blocks[section] = getattr(base, section).replace(**values)
+            blocks[section] = base.replace_block(section, values)
         except ParameterError as err:
             raise ParameterError(f"{source}: {err}") from None
     try:

@@ -15,7 +15,7 @@ from typing import Literal
 
 from .components import gap_sensor, position_reference, servo_drive, voltage_step
 from .components.base import Component
-from .components.controllers import pid
+from .components.controllers import CONTROLLERS
 from .components.gap_sensor import reference_gap_m
 from .components.process import average
 from .params import ParameterError, SolverParams, SystemParams
@@ -80,11 +80,11 @@ class Experiment:
         """Whether a controller acts on the source's error."""
         return "control_error_m" in self.source.outputs
 
-    def components(self) -> tuple[Component, ...]:
-        """The components of this experiment's system."""
+    def components(self, controller: str = "pid") -> tuple[Component, ...]:
+        """The components of this experiment's system, with the controller of kind ``controller``."""
         parts = [servo_drive.COMPONENT, self.source]
         if self.closed_loop:
-            parts.append(pid.COMPONENT)
+            parts.append(CONTROLLERS[controller].COMPONENT)
         if self.has_workpiece:
             parts.append(average.COMPONENT)
         return tuple(parts)
@@ -142,9 +142,11 @@ def experiment_spec(experiment: str) -> Experiment:
 
 
 @cache
-def system_for(experiment: str) -> System:
-    """The compiled system of ``experiment`` (one per process, built on first use)."""
-    return System(experiment_spec(experiment).components())
+def system_for(experiment: str, controller: str = "pid") -> System:
+    """The compiled system of ``experiment`` with a controller of kind ``controller`` (one
+    per process, built on first use; the open loop has no controller)."""
+    spec = experiment_spec(experiment)
+    return System(spec.components(controller)) if spec.closed_loop else System(spec.components())
 
 
 def simulate(
@@ -163,7 +165,7 @@ def simulate(
     spec = experiment_spec(experiment)
     run_params = params.model(model)
     solver = solver or run_params.solver
-    system = system_for(experiment)
+    system = system_for(experiment, run_params.controller.kind)
     run = system.run(system.pack(run_params), spec.duration_s(run_params), solver)
     if run.status != STATUS_OK:
         raise SimulationError(f"{experiment} ({model}) failed at the solver: {run.message}.")

@@ -29,7 +29,8 @@ __all__ = [
     "SaturationParams",
     "BacklashParams",
     "DrivetrainParams",
-    "PIDParams",
+    "ControllerParams",
+    "controller_class",
     "ProcessParams",
     "ExperimentParams",
     "SolverParams",
@@ -52,8 +53,8 @@ def _rule(
     return {"gt": gt, "ge": ge, "le": le, "choices": choices}
 
 
-def _num(**rule: Any) -> Any:
-    return field(metadata=_rule(**rule))
+def _num(*, default: Any = dataclasses.MISSING, **rule: Any) -> Any:
+    return field(default=default, metadata=_rule(**rule))
 
 
 def _describe(meta: dict[str, Any]) -> str:
@@ -204,24 +205,37 @@ class DrivetrainParams(_Block):
     ram_mass_kg: float = _num(ge=0)
 
 
-@dataclass(frozen=True, kw_only=True)
-class PIDParams(_Block):
-    """PID of eq. (4), corrected: ``u = Kp e + Ki int(e) + Kd de/dt``, on an error in metres.
+class ControllerParams(_Block):  # not a dataclass: each kind's subclass declares its fields
+    """The ``[controller]`` block: each controller kind (``kind = "pid"``, ...) has its own
+    block, a subclass defined beside its component in :mod:`edmsim.components.controllers`.
 
-    In the servo experiment ``e = z - z_ref``; in the EDM loop ``e = Kc (Vg - Vref)`` with
-    ``Kc`` in m/V, so one PID tuned on the servo loop serves both. The derivative is
-    filtered with a first-order lag ``derivative_filter_time_s``. Anti-windup is clamping:
-    the integrator holds while the output is at the amplifier limit.
-    ``sample_period_s = 0`` is the continuous controller; > 0 a sampled one with a
-    zero-order hold.
+    Every controller acts on an error in metres: ``e = z - z_ref`` in the servo experiment,
+    ``e = Kc (Vg - Vref)`` in the EDM loop (``Kc`` in m/V), so one controller tuned on the
+    position loop serves both; ``sample_period_s = 0`` runs it continuously, > 0 sampled
+    with a zero-order hold.
     """
 
     section: ClassVar[str] = "controller"
-    kp_v_per_m: float = _num(ge=0)
-    ki_v_per_m_s: float = _num(ge=0)
-    kd_v_s_per_m: float = _num(ge=0)
-    derivative_filter_time_s: float = _num(gt=0)
-    sample_period_s: float = _num(ge=0)
+    kind: str
+    sample_period_s: float
+
+
+def block_fields(section: str) -> dict[str, dataclasses.Field[Any]]:
+    """The fields a path ``section.field`` may name; for the controller, those of any kind."""
+    if section == "controller":
+        from .components.controllers import CONTROLLERS
+
+        return {f.name: f for module in CONTROLLERS.values() for f in dataclasses.fields(module.Params)}
+    return {f.name: f for f in dataclasses.fields(BLOCKS[section])} if section in BLOCKS else {}  # type: ignore[arg-type]
+
+
+def controller_class(kind: Any) -> type[ControllerParams]:
+    """The parameter block of controller ``kind``, or a one-sentence error."""
+    from .components.controllers import CONTROLLERS
+
+    if kind not in CONTROLLERS:
+        raise ParameterError(f"controller.kind = {kind!r} is not allowed: choose one of {', '.join(map(repr, CONTROLLERS))}.")
+    return CONTROLLERS[kind].Params
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -306,7 +320,7 @@ BLOCKS: dict[str, type[_Block]] = {
         SaturationParams,
         BacklashParams,
         DrivetrainParams,
-        PIDParams,
+        ControllerParams,
         ProcessParams,
         ExperimentParams,
         SolverParams,
@@ -326,7 +340,7 @@ class SystemParams:
     saturation: SaturationParams
     backlash: BacklashParams
     drivetrain: DrivetrainParams
-    controller: PIDParams
+    controller: ControllerParams
     process: ProcessParams
     experiment: ExperimentParams
     solver: SolverParams
@@ -367,14 +381,31 @@ class SystemParams:
         """Nested plain dict, section -> field -> value (the TOML layout)."""
         return {name: dataclasses.asdict(getattr(self, name)) for name in BLOCKS}
 
+    def block_class(self, section: str, kind: Any = None) -> type[_Block]:
+        """The block class of ``section``: the one in use, or for the controller that of ``kind``."""
+        if section == "controller" and kind is not None and kind != self.controller.kind:
+            return controller_class(kind)
+        return type(getattr(self, section))
+
+    def replace_block(self, section: str, values: dict[str, Any]) -> _Block:
+        """Block ``section`` with ``values`` changed; a new ``controller.kind`` starts from
+        that kind's defaults."""
+        kind = values.get("kind") if section == "controller" else None
+        if kind is not None and kind != self.controller.kind:
+            return self.block_class(section, kind)(**values)
+        return getattr(self, section).replace(**values)
+
     def with_values(self, values: dict[str, Any]) -> SystemParams:
         """A copy with dotted-path values changed, e.g. ``{"controller.kp_v_per_m": 3e5}``."""
         sections: dict[str, dict[str, Any]] = {}
         for path, value in values.items():
             section, _, key = path.partition(".")
-            if section not in BLOCKS or key not in {f.name for f in dataclasses.fields(BLOCKS[section])}:
-                raise ParameterError(f"parameter path {path!r} is unknown: use 'section.field', e.g. 'controller.kp_v_per_m'.")
             sections.setdefault(section, {})[key] = value
-        return dataclasses.replace(
-            self, **{s: getattr(self, s).replace(**kv) for s, kv in sections.items()}
-        )
+        for section, kv in sections.items():
+            fields = {f.name for f in dataclasses.fields(self.block_class(section, kv.get("kind")))} if section in BLOCKS else ()
+            for key in kv:
+                if key not in fields:
+                    raise ParameterError(
+                        f"parameter path '{section}.{key}' is unknown: use 'section.field', e.g. 'controller.kp_v_per_m'."
+                    )
+        return dataclasses.replace(self, **{s: self.replace_block(s, kv) for s, kv in sections.items()})

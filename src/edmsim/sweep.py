@@ -40,7 +40,7 @@ from .batch import STATS_COLUMNS, simulate_batch
 from .config import load_config, read_toml
 from .experiments import EXPERIMENTS, Model
 from .metrics import metric_names
-from .params import BLOCKS, ParameterError, SystemParams
+from .params import ParameterError, SystemParams, block_fields
 from .presets import get_preset
 from .result import SimulationError, write_atomic, write_json
 
@@ -170,7 +170,7 @@ Parameter = GridAxis | Uniform | Normal
 def _check_path(path: str) -> None:
     """A swept path must name a numeric field outside ``[solver]``."""
     section, _, key = path.partition(".")
-    fields = {f.name: f for f in dataclasses.fields(BLOCKS[section])} if section in BLOCKS else {}  # type: ignore[arg-type]
+    fields = block_fields(section)
     if key not in fields:
         raise ParameterError(
             f"parameters.{path} is unknown: use 'section.field' with a field of edmsim.params, "

@@ -72,6 +72,7 @@ Experiments (section 3)
 
 from __future__ import annotations
 
+from ..components.controllers.pid import PIDParams
 from ..components.process.equations import gap_for_ignition_delay_m
 from ..params import (
     BacklashParams,
@@ -80,7 +81,6 @@ from ..params import (
     ExperimentParams,
     FrictionParams,
     MotorParams,
-    PIDParams,
     ProcessParams,
     SaturationParams,
     SolverParams,

@@ -1,1 +1,12 @@
-"""Controllers: each is its own module with its parameter block and its component."""
+"""Controllers: each is its own module with its parameter block (``Params``) and its
+component (``COMPONENT``), registered here under its ``kind`` with one line."""
+
+from __future__ import annotations
+
+from types import ModuleType
+
+from . import pid
+
+CONTROLLERS: dict[str, ModuleType] = {
+    "pid": pid,
+}

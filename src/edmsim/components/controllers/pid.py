@@ -12,14 +12,37 @@ clamping).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
 
 from ..._jit import jit
+from ...params import ControllerParams, _num, _rule
 from ..base import Component, Guard, Input, Mode, State, slots
 from ..nonlinearities import saturation
 
 if TYPE_CHECKING:  # pragma: no cover
     from ...params import SystemParams
+
+
+@dataclass(frozen=True, kw_only=True)
+class PIDParams(ControllerParams):
+    """PID of eq. (4), corrected: ``u = Kp e + Ki int(e) + Kd de/dt``, on an error in metres.
+
+    The derivative is filtered with a first-order lag ``derivative_filter_time_s``.
+    Anti-windup is conditional clamping: the integrator holds while the output is at the
+    amplifier limit *and* integrating would push it further into the limit. Defaults are
+    the ``lee2016`` preset's gains (see its docstring for their source).
+    """
+
+    kind: Literal["pid"] = field(default="pid", metadata=_rule(choices=("pid",)))
+    kp_v_per_m: float = _num(ge=0, default=2.0e5)
+    ki_v_per_m_s: float = _num(ge=0, default=2.0e4)
+    kd_v_s_per_m: float = _num(ge=0, default=4.0e3)
+    derivative_filter_time_s: float = _num(gt=0, default=5.0e-4)
+    sample_period_s: float = _num(ge=0, default=0.0)
+
+
+Params = PIDParams
 
 PARAMS = (
     "kp_v_per_m", "ki_v_per_m_s", "kd_v_s_per_m", "derivative_filter_time_s", "sample_period_s", "saturation_on",
@@ -39,6 +62,7 @@ C_NEXT, C_U, C_INT, C_DER, C_EPREV = slots(MEMORY, *MEMORY)
 
 def pack(params: SystemParams) -> tuple[float, ...]:
     c, sat = params.controller, params.saturation
+    assert isinstance(c, PIDParams)
     return (
         c.kp_v_per_m, c.ki_v_per_m_s, c.kd_v_s_per_m, c.derivative_filter_time_s, c.sample_period_s,
         float(sat.enabled), sat.voltage_limit_v,
