@@ -5,8 +5,9 @@ from __future__ import annotations
 
 from types import ModuleType
 
-from . import pid
+from . import pid, sliding_mode
 
 CONTROLLERS: dict[str, ModuleType] = {
     "pid": pid,
+    "sliding_mode": sliding_mode,
 }

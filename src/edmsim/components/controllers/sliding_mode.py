@@ -1,0 +1,138 @@
+"""Sliding-mode controller with a boundary layer (Slotine & Li, *Applied Nonlinear
+Control*, 1991, sec. 7.1-7.2; Utkin, IEEE TAC 22(2), 1977).
+
+Sliding surface on the error in metres, with the derivative through the same first-order
+filter as the PID (``T_f``):
+
+.. math:: s = \\dot e + \\lambda e, \\qquad u = K\\, \\mathrm{sat}(s / \\phi)
+
+Outside the boundary layer ``|s| > phi`` the command is the full switching gain ``±K`` (a
+relay, which drives ``s`` towards the surface); inside it the law is the linear
+``(K / phi)(de/dt + lambda e)``, a PD, so chattering stays bounded and shrinks as ``phi``
+grows. Positive voltage feeds the electrode down, which lowers ``e``, hence ``u`` has the
+sign of ``s``. The output is limited to the amplifier's range; sampled, it is held between
+samples (zero-order hold) with a filtered backward difference for ``de/dt``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
+
+from ..._jit import jit
+from ...params import ControllerParams, _num, _rule
+from ..base import Component, Input, Signal, State, slots
+from ..nonlinearities import saturation
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ...params import SystemParams
+
+
+@dataclass(frozen=True, kw_only=True)
+class SlidingModeParams(ControllerParams):
+    """Sliding-mode controller with a boundary layer. Defaults: chosen to match the
+    ``lee2016`` PID inside the layer, ``lambda = Kp / Kd = 50 /s`` and ``K / phi = Kd``,
+    with ``K`` the 24 V amplifier limit."""
+
+    kind: Literal["sliding_mode"] = field(default="sliding_mode", metadata=_rule(choices=("sliding_mode",)))
+    surface_slope_per_s: float = _num(gt=0, default=50.0)
+    switching_gain_v: float = _num(gt=0, default=24.0)
+    boundary_layer_m_per_s: float = _num(gt=0, default=6.0e-3)
+    derivative_filter_time_s: float = _num(gt=0, default=5.0e-4)
+    sample_period_s: float = _num(ge=0, default=0.0)
+
+
+Params = SlidingModeParams
+
+PARAMS = ("lambda_per_s", "gain_v", "boundary_m_per_s", "filter_time_s", "sample_period_s", "saturation_on",
+          "voltage_limit_v")
+LAMBDA, GAIN, PHI, TF, TSAMP, SAT_ON, VLIM = slots(PARAMS, *PARAMS)
+STATES = (State("smc_derivative_filter_m", "sliding-mode derivative filter state", scale=1e-6),)
+X_DF = slots(STATES, "smc_derivative_filter_m")
+MEMORY = ("next_event_s", "output_v", "surface_m_s", "derivative_m_s", "previous_error_m")
+C_NEXT, C_U, C_S, C_DER, C_EPREV = slots(MEMORY, *MEMORY)
+
+
+def pack(params: SystemParams) -> tuple[float, ...]:
+    c, sat = params.controller, params.saturation
+    assert isinstance(c, SlidingModeParams)
+    return (
+        c.surface_slope_per_s, c.switching_gain_v, c.boundary_layer_m_per_s, c.derivative_filter_time_s,
+        c.sample_period_s, float(sat.enabled), sat.voltage_limit_v,
+    )
+
+
+COMPONENT = Component(
+    name="sliding_mode",
+    module=__name__,
+    description="Sliding-mode controller with a boundary layer.",
+    params=PARAMS,
+    pack=pack,
+    states=STATES,
+    memory=MEMORY,
+    time_event=True,
+    inputs=(Input("control_error_m"),),
+    feedthrough=("control_error_m",),
+    outputs=("voltage_cmd_v",),
+    signals=(Signal("sliding_surface_m_s", "sliding variable s = de/dt + lambda e"),),
+)
+
+
+@jit
+def law(s, p):
+    """``K sat(s / phi)``, limited to the amplifier range."""
+    u = p[GAIN] * saturation(s / p[PHI], 1.0)
+    return saturation(u, p[VLIM]) if p[SAT_ON] > 0.5 else u
+
+
+@jit
+def surface(x, c, p, e):
+    """``s = de/dt + lambda e`` (the held value when sampled)."""
+    if p[TSAMP] > 0.0:
+        return c[C_S]
+    return (e - x[X_DF]) / p[TF] + p[LAMBDA] * e
+
+
+@jit
+def outputs(t, x, m, c, p, e):
+    if p[TSAMP] > 0.0:
+        return (c[C_U],)
+    return (law(surface(x, c, p, e), p),)
+
+
+@jit
+def derivatives(t, x, m, c, p, e, dx):
+    dx[X_DF] = (e - x[X_DF]) / p[TF] if p[TSAMP] == 0.0 else 0.0
+
+
+@jit
+def sample(t, x, m, c, p, e):
+    """One period: filtered backward difference for de/dt, then the law, held."""
+    ts = p[TSAMP]
+    der = (p[TF] * c[C_DER] + (e - c[C_EPREV])) / (p[TF] + ts)
+    c[C_S] = der + p[LAMBDA] * e
+    c[C_U] = law(c[C_S], p)
+    c[C_DER] = der
+    c[C_EPREV] = e
+    c[C_NEXT] = t + ts
+
+
+@jit
+def start(x, p, e):
+    """No derivative kick: the filter starts on the initial error."""
+    x[X_DF] = e
+
+
+@jit
+def initialise(t, x, m, c, p, e):
+    if p[TSAMP] > 0.0:
+        c[C_EPREV] = e
+        sample(t, x, m, c, p, e)
+    else:
+        c[C_NEXT] = math.inf
+
+
+@jit
+def record(t, x, m, c, p, e, row):
+    row[0] = surface(x, c, p, e)
