@@ -176,3 +176,18 @@ def test_integer_too_large_for_a_float_is_one_sentence(tmp_path: Path) -> None:
     with pytest.raises(ParameterError) as err:
         load_config(path)
     _assert_one_sentence(err, "motor.armature_resistance_ohm")
+
+
+def test_a_controller_kind_in_the_file_starts_from_that_kinds_defaults_and_round_trips() -> None:
+    params = parse_config({"controller": {"kind": "sliding_mode", "boundary_layer_m_per_s": 1e-3}}, "my.toml")
+    assert params.controller.kind == "sliding_mode"
+    assert params.controller.boundary_layer_m_per_s == 1e-3
+    assert params.controller.switching_gain_v == 24.0  # the kind's default
+    assert parse_config(tomllib.loads(to_toml(params))) == params
+
+
+def test_a_key_of_another_controller_kind_is_refused_naming_the_allowed_keys() -> None:
+    with pytest.raises(ParameterError, match=r"my\.toml: unknown key 'controller\.kp_v_per_m'; allowed keys in \[controller\]"):
+        parse_config({"controller": {"kind": "sliding_mode", "kp_v_per_m": 1.0}}, "my.toml")
+    with pytest.raises(ParameterError, match=r"my\.toml: controller\.kind = 'fuzzy' is not allowed: choose one of"):
+        parse_config({"controller": {"kind": "fuzzy"}}, "my.toml")

@@ -125,7 +125,7 @@ COMPONENT = Component(
     modes=MODES,
     guards=GUARDS,
     inputs=(Input("voltage_cmd_v"), Input("workpiece_position_m", default=-math.inf)),
-    outputs=("electrode_position_m", "electrode_velocity_m_s", "on_workpiece"),
+    outputs=("electrode_position_m", "electrode_velocity_m_s", "on_workpiece", "motor_speed_rad_s"),
     signals=SIGNALS,
 )
 
@@ -186,8 +186,8 @@ def kinetic_energy(x, m, p):
 
 @jit
 def outputs(t, x, m, c, p):
-    """Electrode position and velocity; 1.0 while the electrode is on the workpiece."""
-    return electrode_position(x, p), -p[R] * x[WS], 1.0 if m[M_STOP] == ST_BLOCKED else 0.0
+    """Electrode position and velocity; 1.0 while the electrode is on the workpiece; motor speed."""
+    return electrode_position(x, p), -p[R] * x[WS], 1.0 if m[M_STOP] == ST_BLOCKED else 0.0, x[WM]
 
 
 @inline

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from ..._jit import jit
 from ...params import ControllerParams, _num, _rule
@@ -21,7 +21,7 @@ from ..base import Component, Guard, Input, Mode, State, slots
 from ..nonlinearities import saturation
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ...params import SystemParams
+    from ...params import SaturationParams, SystemParams
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,8 +61,12 @@ C_NEXT, C_U, C_INT, C_DER, C_EPREV = slots(MEMORY, *MEMORY)
 
 
 def pack(params: SystemParams) -> tuple[float, ...]:
-    c, sat = params.controller, params.saturation
-    assert isinstance(c, PIDParams)
+    assert isinstance(params.controller, PIDParams)
+    return pack_gains(params.controller, params.saturation)
+
+
+def pack_gains(c: Any, sat: SaturationParams) -> tuple[float, ...]:
+    """The PID slots from any block with the PID's gain fields, and the amplifier limit."""
     return (
         c.kp_v_per_m, c.ki_v_per_m_s, c.kd_v_s_per_m, c.derivative_filter_time_s, c.sample_period_s,
         float(sat.enabled), sat.voltage_limit_v,
@@ -120,9 +124,14 @@ def derivatives(t, x, m, c, p, e, dx):
 @jit
 def guards(t, x, m, c, p, e, g):
     """Clamp: hold while the output is at its limit and integrating would push it further."""
+    clamp_guard(x, m, c, p, e, unlimited(x, c, p, e), g)
+
+
+@jit
+def clamp_guard(x, m, c, p, e, u, g):
+    """The clamp's switching function for the unlimited command ``u``."""
     g[0] = 1.0
     if p[SAT_ON] > 0.5 and p[TSAMP] == 0.0:
-        u = unlimited(x, c, p, e)
         running = max(p[VLIM] - abs(u), -e * u)
         g[0] = running if m[0] == IN_RUN else -running
 
@@ -135,9 +144,15 @@ def transition(k, t, x, m, c, p, e):
 @jit
 def sample(t, x, m, c, p, e):
     """One period of the sampled PID (zero-order hold until the next sample)."""
+    sample_with(t, c, p, e, 0.0)
+
+
+@jit
+def sample_with(t, c, p, e, extra):
+    """One sampled period with ``extra`` volts added to the PID sum before the limit."""
     ts = p[TSAMP]
     der = (p[TF] * c[C_DER] + p[KD] * (e - c[C_EPREV])) / (p[TF] + ts)
-    u = p[KP] * e + c[C_INT] + der
+    u = p[KP] * e + c[C_INT] + der + extra
     c[C_U] = limit(u, p)
     c[C_DER] = der
     c[C_EPREV] = e
@@ -155,9 +170,15 @@ def start(x, p, e):
 @jit
 def initialise(t, x, m, c, p, e):
     """The integrator running; a sampled controller takes its first sample at t."""
+    initialise_with(t, m, c, p, e, 0.0)
+
+
+@jit
+def initialise_with(t, m, c, p, e, extra):
+    """:func:`initialise` with ``extra`` volts added to the first sampled command."""
     m[0] = IN_RUN
     if p[TSAMP] > 0.0:
         c[C_EPREV] = e
-        sample(t, x, m, c, p, e)
+        sample_with(t, c, p, e, extra)
     else:
         c[C_NEXT] = math.inf
