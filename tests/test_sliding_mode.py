@@ -77,5 +77,5 @@ def test_bad_sliding_mode_block_is_refused_naming_the_field(preset: SystemParams
 
 
 def test_an_unknown_controller_kind_lists_the_kinds(preset: SystemParams) -> None:
-    with pytest.raises(ParameterError, match="controller.kind = 'fuzzy_pd' is not allowed: choose one of 'pid', 'sliding_mode', 'compensated_pid'."):
+    with pytest.raises(ParameterError, match="controller.kind = 'fuzzy_pd' is not allowed: choose one of 'pid', 'sliding_mode', 'compensated_pid', 'fuzzy'."):
         preset.with_values({"controller.kind": "fuzzy_pd"})

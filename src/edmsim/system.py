@@ -260,24 +260,33 @@ def _load(text: str) -> ModuleType:
     name = f"edmsim_system_{digest}"
     if name in sys.modules:
         return sys.modules[name]
-    folder = kernel_cache_dir()
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        folder = Path(tempfile.gettempdir()) / "edmsim-kernels"
-        folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{name}.py"
-    if not path.exists():  # same name, same text: never rewrite (numba's cache keys on the file's stamp)
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
+        path = _write_once(kernel_cache_dir(), name, text)
+    except OSError:  # an unwritable cache folder: a private one in the temporary folder
+        path = _write_once(Path(tempfile.gettempdir()) / f"edmsim-kernels-{os.getuid()}", name, text)
     spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def _write_once(folder: Path, name: str, text: str) -> Path:
+    """``folder/name.py`` holding ``text``, written atomically if it is not there yet (the
+    name is the text's hash; never rewritten, since numba's cache keys on the file's stamp)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.py"
+    if not path.exists():
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    return path
 
 
 def _generate(system: System) -> str:

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from types import ModuleType
 
-from . import compensated_pid, pid, sliding_mode
+from . import compensated_pid, fuzzy, pid, sliding_mode
 
 CONTROLLERS: dict[str, ModuleType] = {
     "pid": pid,
     "sliding_mode": sliding_mode,
     "compensated_pid": compensated_pid,
+    "fuzzy": fuzzy,
 }
