@@ -1,4 +1,4 @@
-"""The ``edmsim`` command line: ``params``, ``simulate``, ``reproduce`` and ``sweep``.
+"""The ``edmsim`` command line: ``params``, ``simulate``, ``reproduce``, ``sweep`` and ``tune``.
 
 Every bad input (unknown preset, bad config file, unknown experiment or model) ends in one
 sentence on stderr, ``Error: ...``, and a non-zero exit status, never a traceback.
@@ -251,3 +251,20 @@ def sweep(spec: Path, out: Path, scheduler: str | None, progress: bool) -> None:
 
     run_sweep(spec, out, scheduler=scheduler, progress=progress)
     click.echo(f"Wrote metrics.parquet, metrics.nc and the figure to {out}.")
+
+
+@main.command()
+@click.argument("spec", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
+@click.option("--scheduler", metavar="tcp://HOST:PORT", help="Evaluate the candidates on this Dask scheduler  [default: here].")
+@click.option("--progress/--no-progress", default=True, help="Progress bar on stderr  [default: on].")
+def tune(spec: Path, out: Path, scheduler: str | None, progress: bool) -> None:
+    """Tune a controller's parameters on the nonlinear plant from a TOML spec."""
+    from .analysis.tune import run_tune
+
+    result = run_tune(spec, out, scheduler=scheduler, progress=progress)
+    click.echo(f"Cost {result.start_cost:.4g} at the start, {result.best_cost:.4g} tuned "
+               f"({len(result.history)} evaluations):")
+    for path, value in result.best_values.items():
+        click.echo(f"  {path} = {value:.6g}")
+    click.echo(f"Wrote best.toml, history.parquet, convergence.png, before_after.png and tune.json to {out}.")

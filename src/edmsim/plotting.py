@@ -43,17 +43,19 @@ def plot_signal(
     *,
     reference: float | None = None,
     label: str | None = None,
+    labels: Sequence[str] | None = None,
 ) -> Axes:
-    """Overlay ``signal`` of several results against time, labelled by model, both axes in
-    the units :func:`~edmsim.units.display` picks from the values."""
+    """Overlay ``signal`` of several results against time, labelled by model (or by
+    ``labels``), both axes in the units :func:`~edmsim.units.display` picks from the values."""
     plt = _pyplot()
     if ax is None:
         _, ax = plt.subplots(figsize=(7.0, 4.2), layout="constrained")
     time = display("time_s", np.concatenate([res.time_s for res in results]))
     shown = display(signal, np.concatenate([res[signal] for res in results]))
-    for res in results:
-        style = _STYLE.get(res.model, {})
-        ax.plot(res.time_s * time.scale, res[signal] * shown.scale, label=res.model, lw=1.6, **style)
+    for k, res in enumerate(results):
+        style = _STYLE.get(res.model, {}) if labels is None else {}
+        name = res.model if labels is None else labels[k]
+        ax.plot(res.time_s * time.scale, res[signal] * shown.scale, label=name, lw=1.6, **style)
     if reference is not None:
         ax.axhline(reference * shown.scale, color="0.4", lw=0.9, ls=":", label="reference")
     ax.set_xlabel(time.axis_label)

@@ -1,0 +1,1 @@
+"""Analysis on top of simulation: controller tuning (``tune``)."""

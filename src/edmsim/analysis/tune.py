@@ -1,0 +1,393 @@
+"""Tune any controller's parameters on the nonlinear plant: ``edmsim tune SPEC.toml``.
+
+The optimiser is SciPy's ``differential_evolution``: derivative-free and global (the cost
+of a switched plant is not smooth in the gains: a gain that makes the shaft stick or the
+electrode touch changes it by a step), already a core dependency, reproducible from one
+seed, and it hands a whole generation to one vectorised call, which the batch kernel runs
+in parallel over the cores (or a Dask cluster runs in chunks). The start point is put in
+the first generation, so the result is never worse than the start.
+
+Cost of a candidate: a weighted sum of metrics, each divided by its value at the start
+point (so that the start costs the sum of the weights), for example ``itae = 1``,
+``settling_time = 0.5``. A candidate is infeasible, and costs a fixed penalty above any
+feasible one, if a run fails, touches the workpiece (a short circuit), ends in a limit
+cycle, or still swings over the last quarter of the run by more than ``max_tail_swing_m``
+(default 1 µm, a twentieth of the 21 µm reference gap: the limit-cycle flag's band is 2 %
+of the travel, about 5 µm, and misses stick-slip hunting). On the nonlinear plant the amplifier's saturation keeps every command within its
+limit; a linear plant (saturation off) has no voltage constraint here.
+Robust tuning evaluates each candidate on ``robust_samples`` plants whose parameters in
+``[spread]`` are scattered uniformly by the given relative amount (the same plants for
+every candidate), and takes the mean or the worst cost.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from ..batch import simulate_batch
+from ..config import load_config, read_toml, to_toml
+from ..experiments import experiment_spec, simulate
+from ..params import ParameterError, SystemParams, block_fields
+from ..presets import get_preset
+from ..result import SimulationResult, write_atomic, write_json
+
+__all__ = ["OBJECTIVES", "Bound", "TuneSpec", "TuneResult", "parse_tune_spec", "load_tune_spec", "tune", "run_tune"]
+
+OBJECTIVES: dict[str, tuple[str, float]] = {
+    "itae": ("itae_{u}_s2", 1e-15),
+    "iae": ("iae_{u}_s", 1e-12),
+    "settling_time": ("settling_time_s", 1e-4),
+    "overshoot": ("overshoot_pct", 0.1),
+    "steady_state_error": ("steady_state_error_{u}", 1e-8),
+}
+"""Objective name -> (metric, floor of its normaliser: a start value of 0 is read as this)."""
+
+_PENALTY = 1e3
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A tuned parameter: dotted path and range (searched on a log scale if ``log``)."""
+
+    path: str
+    low: float
+    high: float
+    log: bool = False
+
+    def to_search(self, value: float) -> float:
+        return math.log10(value) if self.log else value
+
+    def from_search(self, value: float) -> float:
+        return 10.0**value if self.log else value
+
+
+@dataclass(frozen=True, kw_only=True)
+class TuneSpec:
+    """What ``tune`` optimises, how long, and on which plants."""
+
+    experiment: str = "edm"
+    model: Literal["linear", "nonlinear"] = "nonlinear"
+    base: SystemParams
+    parameters: tuple[Bound, ...]
+    objective: dict[str, float]
+    generations: int = 20
+    population: int = 8
+    seed: int = 0
+    robust_samples: int = 0
+    robust: Literal["mean", "worst"] = "mean"
+    spread: dict[str, float] = field(default_factory=dict)
+    max_tail_swing_m: float = 1e-6
+
+    def start(self) -> np.ndarray:
+        """The start point in search coordinates: the base values, clipped into the ranges."""
+        values = [_value(self.base, b.path) for b in self.parameters]
+        return np.array([b.to_search(min(max(v, b.low), b.high)) for b, v in zip(self.parameters, values)])
+
+    def candidate(self, x: Sequence[float]) -> SystemParams:
+        """The parameter set of search point ``x``."""
+        return self.base.with_values({b.path: b.from_search(v) for b, v in zip(self.parameters, x)})
+
+    def plants(self) -> list[dict[str, float]]:
+        """The robust plant scatter: one dict of changed plant values per sample (none: [{}])."""
+        if not self.robust_samples:
+            return [{}]
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(1,)))
+        base = {path: _value(self.base, path) for path in self.spread}
+        return [
+            {path: base[path] * (1.0 + rel * rng.uniform(-1.0, 1.0)) for path, rel in self.spread.items()}
+            for _ in range(self.robust_samples)
+        ]
+
+
+def _value(params: SystemParams, path: str) -> float:
+    section, _, key = path.partition(".")
+    return float(getattr(getattr(params, section), key))
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """The tuned parameters, their cost against the start's, and every evaluation."""
+
+    spec: TuneSpec
+    best: SystemParams
+    best_values: dict[str, float]
+    best_cost: float
+    start_cost: float
+    history: pd.DataFrame
+
+
+def _metric(spec: TuneSpec, name: str) -> str:
+    return OBJECTIVES[name][0].format(u=experiment_spec(spec.experiment).tracked_unit)
+
+
+class _Evaluator:
+    """Cost of many candidates at once, through the batch kernel (or Dask)."""
+
+    def __init__(self, spec: TuneSpec, run: Callable[[list[SystemParams]], pd.DataFrame]) -> None:
+        self.spec, self.run, self.plants = spec, run, spec.plants()
+        self.rows: list[dict[str, Any]] = []
+        self.generation = 0
+        start_metrics = self._metrics(spec.start()[None, :])
+        self.norm = {
+            name: max(abs(float(start_metrics[_metric(spec, name)].mean())), OBJECTIVES[name][1])
+            for name in spec.objective
+        }
+
+    def _metrics(self, x: np.ndarray) -> pd.DataFrame:
+        variants = [self.spec.candidate(xi).with_values(plant) for xi in x for plant in self.plants]
+        return self.run(variants)
+
+    def __call__(self, x_columns: np.ndarray) -> np.ndarray:
+        x = np.atleast_2d(np.asarray(x_columns).T)  # differential_evolution gives (n_params, n_candidates)
+        table = self._metrics(x)
+        n_plants = len(self.plants)
+        costs = np.empty(len(x))
+        for k, xi in enumerate(x):
+            rows = table.iloc[k * n_plants : (k + 1) * n_plants]
+            per_plant, feasible = [], True
+            for _, row in rows.iterrows():
+                ok = (row["status"] == "success" and not bool(row["limit_cycle"]) and row["short_circuit_time_s"] == 0.0
+                      and row["tail_peak_to_peak_m"] <= self.spec.max_tail_swing_m)
+                feasible = feasible and ok
+                per_plant.append(sum(w * abs(float(row[_metric(self.spec, n)])) / self.norm[n]
+                                     for n, w in self.spec.objective.items()) if ok else math.nan)
+            cost = (float(np.max(per_plant)) if self.spec.robust == "worst" else float(np.mean(per_plant))) if feasible \
+                else _PENALTY * sum(self.spec.objective.values())
+            if not math.isfinite(cost):
+                cost, feasible = _PENALTY * sum(self.spec.objective.values()), False
+            costs[k] = cost
+            self.rows.append({
+                "generation": self.generation, "cost": cost, "feasible": feasible,
+                **{b.path: b.from_search(v) for b, v in zip(self.spec.parameters, xi)},
+                **{f"mean_{c}": float(rows[c].mean()) for c in (_metric(self.spec, n) for n in self.spec.objective)},
+            })
+        self.generation += 1
+        return costs
+
+
+def _local_runner(spec: TuneSpec) -> Callable[[list[SystemParams]], pd.DataFrame]:
+    return lambda variants: simulate_batch(variants, spec.experiment, spec.model)
+
+
+def _dask_runner(spec: TuneSpec, client: Any) -> Callable[[list[SystemParams]], pd.DataFrame]:
+    workers = max(1, len(client.scheduler_info().get("workers", {})))
+
+    def run(variants: list[SystemParams]) -> pd.DataFrame:
+        size = math.ceil(len(variants) / workers)
+        chunks = [variants[i : i + size] for i in range(0, len(variants), size)]
+        futures = client.map(simulate_batch, chunks, experiment=spec.experiment, model=spec.model, pure=False)
+        return pd.concat(client.gather(futures), ignore_index=True)
+
+    return run
+
+
+def tune(spec: TuneSpec, *, scheduler: str | None = None, progress: bool = False) -> TuneResult:
+    """Run the optimisation of ``spec`` (here, or on the Dask ``scheduler``)."""
+    from scipy.optimize import differential_evolution
+
+    client = None
+    if scheduler is not None:
+        from distributed import Client
+
+        try:
+            client = Client(scheduler, set_as_default=False, timeout=10)
+        except (OSError, TimeoutError, ValueError) as err:
+            raise ParameterError(f"scheduler = {scheduler!r}: cannot connect to a Dask scheduler there ({err}).") from None
+    try:
+        evaluate = _Evaluator(spec, _local_runner(spec) if client is None else _dask_runner(spec, client))
+        start = spec.start()
+        start_cost = float(evaluate(start[:, None])[0])
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=spec.generations, desc="tune", unit="generation")
+        result = differential_evolution(
+            evaluate,
+            [(b.to_search(b.low), b.to_search(b.high)) for b in spec.parameters],
+            maxiter=spec.generations,
+            popsize=spec.population,
+            rng=np.random.default_rng(spec.seed),
+            x0=start,
+            tol=0.0,
+            polish=False,
+            vectorized=True,
+            updating="deferred",
+            callback=(lambda intermediate_result: None if bar.update(1) else None) if bar is not None else None,
+        )
+        if bar is not None:
+            bar.close()
+    finally:
+        if client is not None:
+            client.close()
+    history = pd.DataFrame(evaluate.rows)
+    best_x = result.x if result.fun < start_cost else start
+    best_values = {b.path: b.from_search(v) for b, v in zip(spec.parameters, best_x)}
+    return TuneResult(spec, spec.candidate(best_x), best_values, float(min(result.fun, start_cost)), start_cost, history)
+
+
+# --- the spec file ------------------------------------------------------------------------------------
+def _number(name: str, value: Any, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ParameterError(f"{name} = {value!r} has the wrong type: expected a finite number.")
+    if positive and value <= 0:
+        raise ParameterError(f"{name} = {value!r} is not allowed: it must be > 0.")
+    return float(value)
+
+
+def _integer(name: str, value: Any, minimum: int, maximum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+        raise ParameterError(f"{name} = {value!r} is not allowed: it must be a whole number from {minimum} to {maximum}.")
+    return value
+
+
+def _bound(path: str, entry: Any, base: SystemParams) -> Bound:
+    section, _, key = path.partition(".")
+    fields = block_fields(section)
+    if key not in fields or fields[key].type != "float" or section == "solver":
+        raise ParameterError(f"parameters.{path} cannot be tuned: name a numeric parameter such as 'controller.kp_v_per_m'.")
+    if section == "controller" and key not in {f for f in type(base.controller).__dataclass_fields__}:
+        raise ParameterError(
+            f"parameters.{path} is not a parameter of the {base.controller.kind!r} controller: set [tune] controller "
+            "or pick one of its fields."
+        )
+    if not isinstance(entry, dict) or set(entry) - {"low", "high", "scale"} or not {"low", "high"} <= set(entry):
+        raise ParameterError(f"parameters.{path} = {entry!r} is not allowed: give {{ low = .., high = .. }} (optionally scale = 'log').")
+    low, high = _number(f"parameters.{path}.low", entry["low"]), _number(f"parameters.{path}.high", entry["high"])
+    scale = entry.get("scale", "linear")
+    if scale not in ("linear", "log"):
+        raise ParameterError(f"parameters.{path}.scale = {scale!r} is not allowed: choose 'linear' or 'log'.")
+    if high <= low or (scale == "log" and low <= 0):
+        raise ParameterError(f"parameters.{path}: low = {low!r}, high = {high!r} are not allowed: it needs low < high"
+                             f"{' and low > 0 on a log scale' if scale == 'log' else ''}.")
+    return Bound(path, low, high, scale == "log")
+
+
+def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path | str = ".") -> TuneSpec:
+    """A :class:`TuneSpec` from a parsed TOML document: ``[tune]``, ``[objective]``,
+    ``[parameters]``, optional ``[base]`` and ``[spread]``; every error is one sentence."""
+    try:
+        unknown = set(doc) - {"tune", "objective", "parameters", "base", "spread"}
+        if unknown:
+            raise ParameterError(f"unknown table {sorted(unknown)[0]!r}; allowed: tune, objective, parameters, base, spread.")
+        t = doc.get("tune", {})
+        allowed = {"experiment", "model", "preset", "config", "controller", "generations", "population", "seed",
+                   "robust_samples", "robust", "max_tail_swing_m"}
+        if not isinstance(t, dict) or set(t) - allowed:
+            raise ParameterError(f"[tune] has unknown keys {sorted(set(t) - allowed)}; allowed: {', '.join(sorted(allowed))}.")
+        experiment = t.get("experiment", "edm")
+        if experiment not in ("servo", "edm"):
+            raise ParameterError(f"tune.experiment = {experiment!r} is not allowed: choose 'servo' or 'edm' (a closed loop).")
+        model = t.get("model", "nonlinear")
+        if model not in ("linear", "nonlinear"):
+            raise ParameterError(f"tune.model = {model!r} is not allowed: choose 'linear' or 'nonlinear'.")
+        if "preset" in t and "config" in t:
+            raise ParameterError("tune.preset and tune.config exclude each other: the config file names its own preset.")
+        base = load_config(Path(root) / t["config"]) if "config" in t else get_preset(t.get("preset", "lee2016"))
+        if "controller" in t:
+            base = base.with_values({"controller.kind": t["controller"]})
+        base = base.with_values(doc.get("base", {}))
+        parameters = tuple(_bound(path, entry, base) for path, entry in doc.get("parameters", {}).items())
+        if not parameters:
+            raise ParameterError("[parameters] is empty: name at least one parameter to tune, e.g. \"controller.kp_v_per_m\" = { low = 5e4, high = 1e6, scale = \"log\" }.")
+        objective = doc.get("objective", {"itae": 1.0})
+        for name, weight in objective.items():
+            if name not in OBJECTIVES:
+                raise ParameterError(f"objective.{name} is unknown: choose from {', '.join(OBJECTIVES)}.")
+            _number(f"objective.{name}", weight, positive=True)
+        spread = {}
+        for path, rel in doc.get("spread", {}).items():
+            section, _, key = path.partition(".")
+            if section not in ("motor", "friction", "dead_zone", "backlash", "drivetrain") or key not in block_fields(section):
+                raise ParameterError(f"spread.{path} is not allowed: scatter a plant parameter (motor, friction, dead_zone, backlash, drivetrain).")
+            spread[path] = _number(f"spread.{path}", rel, positive=True)
+            if spread[path] >= 1.0:
+                raise ParameterError(f"spread.{path} = {rel!r} is not allowed: a relative spread must be < 1.")
+        robust = t.get("robust", "mean")
+        if robust not in ("mean", "worst"):
+            raise ParameterError(f"tune.robust = {robust!r} is not allowed: choose 'mean' or 'worst'.")
+        samples = _integer("tune.robust_samples", t.get("robust_samples", 8 if spread else 0), 0, 1000)
+        if spread and not samples:
+            raise ParameterError("tune.robust_samples = 0 is not allowed with a [spread]: give at least 1 sample.")
+        return TuneSpec(
+            experiment=experiment, model=model, base=base, parameters=parameters,
+            objective={k: float(v) for k, v in objective.items()},
+            generations=_integer("tune.generations", t.get("generations", 20), 1, 10_000),
+            population=_integer("tune.population", t.get("population", 8), 2, 1000),
+            seed=_integer("tune.seed", t.get("seed", 0), 0, 2**63 - 1),
+            robust_samples=samples, robust=robust, spread=spread,
+            max_tail_swing_m=_number("tune.max_tail_swing_m", t.get("max_tail_swing_m", 1e-6), positive=True),
+        )
+    except ParameterError as err:
+        raise ParameterError(f"{source}: {err}") from None
+
+
+def load_tune_spec(path: str | Path) -> TuneSpec:
+    """Read a tune spec file (``config`` paths are relative to it)."""
+    path = Path(path)
+    return parse_tune_spec(read_toml(path)[1], str(path), path.parent)
+
+
+# --- outputs ------------------------------------------------------------------------------------------
+def run_tune(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None, progress: bool = True) -> TuneResult:
+    """``edmsim tune``: optimise, then write ``best.toml``, ``history.parquet``,
+    ``convergence.png``, ``before_after.png`` and ``tune.json`` into ``out_dir``."""
+    from ..plotting import save_figure
+
+    spec = load_tune_spec(spec_path)
+    out = Path(out_dir)
+    result = tune(spec, scheduler=scheduler, progress=progress)
+    write_atomic(out / "best.toml", lambda tmp: tmp.write_text(to_toml(result.best), encoding="utf-8"))
+    write_atomic(out / "history.parquet", lambda tmp: result.history.to_parquet(tmp, index=False))
+    save_figure(plot_convergence(result), out / "convergence.png")
+    before = simulate(spec.base, spec.experiment, spec.model)
+    after = simulate(result.best, spec.experiment, spec.model)
+    save_figure(plot_before_after(before, after), out / "before_after.png")
+    write_json(out / "tune.json", {
+        "experiment": spec.experiment, "model": spec.model, "controller": spec.base.controller.kind,
+        "seed": spec.seed, "generations": spec.generations, "population": spec.population,
+        "objective": spec.objective, "robust_samples": spec.robust_samples, "robust": spec.robust,
+        "spread": spec.spread, "max_tail_swing_m": spec.max_tail_swing_m, "start_cost": result.start_cost, "best_cost": result.best_cost,
+        "start_values": {b.path: b.from_search(v) for b, v in zip(spec.parameters, spec.start())},
+        "best_values": result.best_values, "evaluations": len(result.history),
+        "metrics_before": before.metrics, "metrics_after": after.metrics,
+    })
+    return result
+
+
+def plot_convergence(result: TuneResult) -> Any:
+    """Best cost so far and each generation's best, against the generation."""
+    from ..plotting import _pyplot
+
+    plt = _pyplot()
+    _, ax = plt.subplots(figsize=(7.0, 4.2), layout="constrained")
+    feasible = result.history[result.history["feasible"]]
+    per_generation = feasible.groupby("generation")["cost"].min()
+    ax.plot(per_generation.index, per_generation.values, "o", ms=3, color="0.6", label="generation best")
+    ax.plot(per_generation.index, per_generation.cummin().values, lw=1.8, label="best so far")
+    ax.axhline(result.start_cost, color="0.4", ls=":", lw=0.9, label="start")
+    ax.set_xlabel("generation (0: the start point)")
+    ax.set_ylabel("cost (start = sum of the weights)")
+    ax.set_title(f"edmsim tune: {result.spec.base.controller.kind} on the {result.spec.model} {result.spec.experiment} loop\n"
+                 f"(robust {result.spec.robust} over {result.spec.robust_samples} plants)" if result.spec.robust_samples else
+                 f"edmsim tune: {result.spec.base.controller.kind} on the {result.spec.model} {result.spec.experiment} loop")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return ax
+
+
+def plot_before_after(before: SimulationResult, after: SimulationResult) -> Any:
+    """The tracked signal with the start and the tuned parameters."""
+    from ..plotting import plot_signal
+
+    spec = before.experiment
+    ax = plot_signal([before, after], spec.tracked, reference=spec.reference(before.params), labels=["start", "tuned"])
+    ax.set_title(f"{spec.title}\n{before.params.controller.kind} before and after tuning ({before.model} plant)")
+    return ax

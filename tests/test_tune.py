@@ -1,0 +1,134 @@
+"""Controller tuning (``edmsim.analysis.tune``): it finds a known optimum on a linear
+plant, strictly improves the nonlinear loop, is reproducible by seed, gives the same answer
+on a Dask cluster, writes files ``simulate --config`` accepts, and refuses bad specs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from _support import equivalent_damping_nm_s, equivalent_inertia_kg_m2, screw_radius_m
+from scipy import optimize, signal
+
+from edmsim import ParameterError, SystemParams, load_config, simulate
+from edmsim.analysis.tune import parse_tune_spec, run_tune, tune
+
+SERVO_KP = {
+    "tune": {"experiment": "servo", "model": "linear", "generations": 25, "population": 10, "seed": 3},
+    "objective": {"itae": 1.0},
+    "base": {"solver.output_interval_s": 1e-4, "experiment.servo_duration_s": 0.3},
+    "parameters": {"controller.kd_v_s_per_m": {"low": 1e2, "high": 2e4, "scale": "log"}},
+}
+
+
+def _lti_itae(params: SystemParams, kd: float, t: np.ndarray) -> float:
+    """ITAE of the linear PID position loop written from eqs. (1), (2), (4) as an LTI system
+    (states i, w, theta, integral, filter; constant input 1 carrying the initial error e0)."""
+    m, c, e = params.motor, params.controller, params.experiment
+    ra, la, kt, ke = m.armature_resistance_ohm, m.armature_inductance_h, m.torque_constant_nm_per_a, m.back_emf_constant_v_s_per_rad
+    j, b, g = equivalent_inertia_kg_m2(params), equivalent_damping_nm_s(params), screw_radius_m(params) / params.drivetrain.gear_ratio
+    kp, ki, tf = c.kp_v_per_m, c.ki_v_per_m_s, c.derivative_filter_time_s
+    e0 = e.initial_electrode_position_m - e.servo_target_position_m
+    # e = e0 - g theta; u = kp e + I + kd (e - xf) / tf; state xf' = xf - e0 (starts at 0)
+    de = np.array([0.0, 0.0, -g, 0.0, 0.0])  # d e / d x
+    u_x = kp * de + np.array([0.0, 0.0, 0.0, 1.0, 0.0]) + kd / tf * (de - np.array([0.0, 0.0, 0.0, 0.0, 1.0]))
+    u_1 = kp * e0 + kd / tf * (e0 - e0)  # constant part of u
+    a = np.zeros((5, 5))
+    a[0] = u_x / la
+    a[0, 0] -= ra / la
+    a[0, 1] -= ke / la
+    a[1, 0], a[1, 1] = kt / j, -b / j
+    a[2, 1] = 1.0
+    a[3] = ki * de
+    a[4] = (de - np.array([0.0, 0.0, 0.0, 0.0, 1.0])) / tf
+    bvec = np.array([u_1 / la, 0.0, 0.0, ki * e0, 0.0])[:, None]
+    _, y, _ = signal.lsim((a, bvec, -g * np.eye(5)[2:3], np.array([[e0]])), np.ones_like(t), t)
+    return float(np.trapezoid(t * np.abs(y), t))
+
+
+def test_tune_finds_the_itae_optimal_gain_of_an_independent_linear_model() -> None:
+    """The ITAE-optimal derivative gain of the linear servo (Kp, Ki fixed), from
+    scipy.optimize on an LTI model written here, and from ``tune`` on edmsim's runs."""
+    spec = parse_tune_spec(SERVO_KP)
+    t = np.linspace(0.0, 0.3, 30001)
+    independent = optimize.minimize_scalar(
+        lambda log_kd: _lti_itae(spec.base.linear(), 10**log_kd, t), bounds=(2.0, math.log10(2e4)),
+        method="bounded", options={"xatol": 1e-5},
+    )
+    kd_star = 10**independent.x
+    assert 1e2 * 1.5 < kd_star < 2e4 / 1.5, "precondition: an interior optimum"
+    found = tune(spec).best_values["controller.kd_v_s_per_m"]
+    assert found == pytest.approx(kd_star, rel=0.02)
+
+
+def test_tune_strictly_improves_the_nonlinear_edm_loop_and_is_reproducible() -> None:
+    doc = {
+        "tune": {"experiment": "edm", "generations": 8, "population": 5, "seed": 7},
+        "objective": {"itae": 1.0, "settling_time": 0.5},
+        "base": {"experiment.edm_duration_s": 0.2, "solver.output_interval_s": 1e-4},
+        "parameters": {"controller.kp_v_per_m": {"low": 5e4, "high": 1e6, "scale": "log"},
+                       "controller.ki_v_per_m_s": {"low": 1e2, "high": 1e5, "scale": "log"},
+                       "controller.kd_v_s_per_m": {"low": 1e2, "high": 2e4, "scale": "log"}},
+    }
+    first, second = tune(parse_tune_spec(doc)), tune(parse_tune_spec(doc))
+    assert first.best_cost < first.start_cost == pytest.approx(1.5)
+    pd.testing.assert_frame_equal(first.history, second.history)
+    assert first.history["generation"].max() == 9  # the start, the initial population, 8 generations
+
+
+def test_robust_tuning_scatters_the_plant_the_same_way_for_every_candidate() -> None:
+    doc = {**SERVO_KP, "tune": {**SERVO_KP["tune"], "model": "nonlinear", "robust_samples": 3, "robust": "worst"},
+           "spread": {"friction.coulomb_torque_nm": 0.3}}
+    spec = parse_tune_spec(doc)
+    plants = spec.plants()
+    assert len(plants) == 3 and plants == spec.plants()
+    coulomb = spec.base.friction.coulomb_torque_nm
+    assert all(0.7 * coulomb <= p["friction.coulomb_torque_nm"] <= 1.3 * coulomb for p in plants)
+
+
+def test_tune_on_a_dask_cluster_gives_the_local_answer() -> None:
+    from distributed import LocalCluster
+
+    doc = {**SERVO_KP, "tune": {**SERVO_KP["tune"], "generations": 3, "population": 4}}
+    local = tune(parse_tune_spec(doc))
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None) as c:
+        remote = tune(parse_tune_spec(doc), scheduler=c.scheduler_address)
+    pd.testing.assert_frame_equal(local.history, remote.history)
+
+
+def test_run_tune_writes_a_config_that_simulate_accepts(tmp_path: Path) -> None:
+    import tomli_w
+
+    doc = {**SERVO_KP, "tune": {**SERVO_KP["tune"], "generations": 2, "population": 3}}
+    spec_path = tmp_path / "tune.toml"
+    spec_path.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    result = run_tune(spec_path, tmp_path / "out", progress=False)
+    for name in ("best.toml", "history.parquet", "convergence.png", "before_after.png", "tune.json"):
+        assert (tmp_path / "out" / name).stat().st_size > 0, name
+    best = load_config(tmp_path / "out" / "best.toml")
+    assert best == result.best
+    assert best.controller.kd_v_s_per_m == result.best_values["controller.kd_v_s_per_m"]
+    assert simulate(best, "servo", "linear").metrics["itae_m_s2"] > 0.0
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"objective": {"speed": 1.0}}, r"objective\.speed is unknown: choose from itae"),
+        ({"parameters": {"controller.kp_v_per_m": {"low": 1e6, "high": 1e5}}}, r"low = 1000000\.0, high = 100000\.0"),
+        ({"parameters": {"controller.boundary_layer_m_per_s": {"low": 1e-3, "high": 1e-2}}},
+         r"is not a parameter of the 'pid' controller"),
+        ({"parameters": {}}, r"\[parameters\] is empty"),
+        ({"tune": {"experiment": "open-loop"}}, r"tune\.experiment = 'open-loop' is not allowed"),
+        ({"spread": {"controller.kp_v_per_m": 0.1}}, r"spread\.controller\.kp_v_per_m is not allowed"),
+        ({"tune": {"generations": 0}}, r"tune\.generations = 0 is not allowed"),
+    ],
+)
+def test_a_bad_tune_spec_is_refused_in_one_sentence(change: dict, message: str) -> None:
+    doc = {**SERVO_KP, **change}
+    with pytest.raises(ParameterError, match=message) as err:
+        parse_tune_spec(doc, "tune.toml")
+    assert str(err.value).startswith("tune.toml: ") and "\n" not in str(err.value)
