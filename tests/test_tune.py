@@ -19,7 +19,8 @@ from edmsim.analysis.tune import parse_tune_spec, run_tune, tune
 SERVO_KP = {
     "tune": {"experiment": "servo", "model": "linear", "generations": 25, "population": 10, "seed": 3},
     "objective": {"itae": 1.0},
-    "base": {"solver.output_interval_s": 1e-4, "experiment.servo_duration_s": 0.3},
+    # a 10 kV amplifier: the linear model's command never reaches it, so only the objective decides
+    "base": {"solver.output_interval_s": 1e-4, "experiment.servo_duration_s": 0.3, "saturation.voltage_limit_v": 1e4},
     "parameters": {"controller.kd_v_s_per_m": {"low": 1e2, "high": 2e4, "scale": "log"}},
 }
 
@@ -62,6 +63,21 @@ def test_tune_finds_the_itae_optimal_gain_of_an_independent_linear_model() -> No
     assert 1e2 * 1.5 < kd_star < 2e4 / 1.5, "precondition: an interior optimum"
     found = tune(spec).best_values["controller.kd_v_s_per_m"]
     assert found == pytest.approx(kd_star, rel=0.02)
+
+
+def test_on_the_linear_model_the_amplifier_limit_bounds_the_gain() -> None:
+    """Without saturation the ITAE keeps falling as Kp grows; the limit makes the best Kp the
+    one whose initial command Kp e0 (no derivative kick) just fits in the 24 V (with a Kd small
+    enough that braking stays within it too)."""
+    doc = {**SERVO_KP, "base": {**SERVO_KP["base"], "saturation.voltage_limit_v": 24.0, "controller.kd_v_s_per_m": 800.0},
+           "parameters": {"controller.kp_v_per_m": {"low": 2e4, "high": 2e6, "scale": "log"}}}
+    spec = parse_tune_spec(doc)
+    result = tune(spec)
+    e0 = spec.base.experiment.initial_electrode_position_m - spec.base.experiment.servo_target_position_m
+    kp = result.best_values["controller.kp_v_per_m"]
+    assert result.feasible
+    assert 0.9 * 24.0 <= kp * e0 <= 24.0 * (1 + 1e-9)
+    assert not result.history.loc[result.history["controller.kp_v_per_m"] * e0 > 24.0 * (1 + 1e-9), "feasible"].any()
 
 
 def test_tune_strictly_improves_the_nonlinear_edm_loop_and_is_reproducible() -> None:

@@ -26,8 +26,9 @@ STATS_COLUMNS = S.STATS_NAMES
 def simulate_batch(
     variants: Sequence[SystemParams], experiment: str = "servo", model: Model = "nonlinear"
 ) -> pd.DataFrame:
-    """Run every variant; one row per variant, in order: metrics, solver statistics and
-    ``status`` ("success" or the solver's message). All variants share one solver setting."""
+    """Run every variant; one row per variant, in order: metrics, ``peak_voltage_cmd_v``
+    (the largest command magnitude), solver statistics and ``status`` ("success" or the
+    solver's message). All variants share one solver setting and controller kind."""
     spec = experiment_spec(experiment)
     runs = [v.model(model) for v in variants]
     if not runs:
@@ -43,6 +44,7 @@ def simulate_batch(
     x0 = np.stack([system.initial_state(row) for row in p])
     n = len(runs)
     metrics = np.empty((n, N_METRICS))
+    peaks = np.empty(n)
     stats = np.zeros((n, S.N_STATS), dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
     system.module.integrate_batch(
@@ -57,16 +59,19 @@ def simulate_batch(
         system.signal_index(spec.tracked),
         system.signal_index(spec.velocity),
         system.signal_index("stop_mode"),
+        system.signal_index("voltage_cmd_v"),
         np.array([spec.initial(r) for r in runs]),
         np.array([spec.reference(r) for r in runs]),
         0.02,
         0.25,
         metrics,
+        peaks,
         stats,
         status,
     )
     table = pd.DataFrame(metrics, columns=list(metric_names(spec.tracked_unit, spec.velocity_unit)))
     table["limit_cycle"] = pd.array(np.where(status == S.STATUS_OK, metrics[:, -1] > 0.5, None), dtype="boolean")
+    table["peak_voltage_cmd_v"] = peaks
     for k, name in enumerate(STATS_COLUMNS):
         table[name] = stats[:, k]
     table["status"] = [S.STATUS_MESSAGES[int(s)] for s in status]

@@ -1,4 +1,4 @@
-"""The ``edmsim`` command line: ``params``, ``simulate``, ``reproduce``, ``sweep`` and ``tune``.
+"""The ``edmsim`` command line: ``params``, ``simulate``, ``reproduce``, ``sweep``, ``tune`` and ``compare``.
 
 Every bad input (unknown preset, bad config file, unknown experiment or model) ends in one
 sentence on stderr, ``Error: ...``, and a non-zero exit status, never a traceback.
@@ -263,8 +263,27 @@ def tune(spec: Path, out: Path, scheduler: str | None, progress: bool) -> None:
     from .analysis.tune import run_tune
 
     result = run_tune(spec, out, scheduler=scheduler, progress=progress)
+    if not result.feasible:
+        click.echo(f"No candidate of {len(result.history)} met the constraints (no short circuit, no limit cycle, "
+                   "no hunting, the voltage limit): best.toml holds the start. Widen the ranges or raise the budget.")
     click.echo(f"Cost {result.start_cost:.4g} at the start, {result.best_cost:.4g} tuned "
                f"({len(result.history)} evaluations):")
     for path, value in result.best_values.items():
         click.echo(f"  {path} = {value:.6g}")
     click.echo(f"Wrote best.toml, history.parquet, convergence.png, before_after.png and tune.json to {out}.")
+
+
+@main.command()
+@_source_options
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
+@click.option("--generations", type=click.IntRange(1, 1000), default=15, show_default=True, help="Tuning generations per controller.")
+@click.option("--population", type=click.IntRange(2, 100), default=6, show_default=True,
+              help="Candidates per tuned parameter and generation.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of every tuning run.")
+def compare(config: Path | None, preset: str | None, out: Path, generations: int, population: int, seed: int) -> None:
+    """Tune five controllers with one budget and compare them on the nonlinear servo and EDM loops."""
+    from .analysis.compare import run_compare
+
+    system, source = _load(config, preset)
+    run_compare(system, out, source, generations=generations, population=population, seed=seed)
+    click.echo(f"Wrote compare.md, compare.json, compare_servo.png, compare_edm.png and tuned/*.toml to {out}.")

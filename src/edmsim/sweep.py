@@ -59,7 +59,7 @@ __all__ = [
 Method = Literal["grid", "random", "lhs"]
 METHODS: tuple[str, ...] = get_args(Method)
 _MODELS = ("linear", "nonlinear")
-_FORMAT = "edmsim-sweep/1"
+_FORMAT = "edmsim-sweep/2"  # 2: peak_voltage_cmd_v column, controller kind in the base
 _ROW_GROUP_ROWS = 1 << 16
 """``metrics.parquet`` gathers chunks into row groups of at least this many rows."""
 
@@ -296,7 +296,7 @@ class SweepSpec:
     def metric_columns(self) -> tuple[str, ...]:
         """The experiment's metric columns, in the order of :func:`~edmsim.batch.simulate_batch`."""
         spec = EXPERIMENTS[self.experiment]
-        return metric_names(spec.tracked_unit, spec.velocity_unit)
+        return (*metric_names(spec.tracked_unit, spec.velocity_unit), "peak_voltage_cmd_v")
 
     @property
     def shape(self) -> tuple[int, ...]:

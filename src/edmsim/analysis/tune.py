@@ -11,10 +11,11 @@ Cost of a candidate: a weighted sum of metrics, each divided by its value at the
 point (so that the start costs the sum of the weights), for example ``itae = 1``,
 ``settling_time = 0.5``. A candidate is infeasible, and costs a fixed penalty above any
 feasible one, if a run fails, touches the workpiece (a short circuit), ends in a limit
-cycle, or still swings over the last quarter of the run by more than ``max_tail_swing_m``
+cycle, still swings over the last quarter of the run by more than ``max_tail_swing_m``
 (default 1 µm, a twentieth of the 21 µm reference gap: the limit-cycle flag's band is 2 %
-of the travel, about 5 µm, and misses stick-slip hunting). On the nonlinear plant the amplifier's saturation keeps every command within its
-limit; a linear plant (saturation off) has no voltage constraint here.
+of the travel, about 5 µm, and misses stick-slip hunting), or commands more than the
+amplifier's ``saturation.voltage_limit_v`` (which binds on the linear model, where nothing
+limits the command; on the nonlinear plant the saturation keeps every command within it).
 Robust tuning evaluates each candidate on ``robust_samples`` plants whose parameters in
 ``[spread]`` are scattered uniformly by the given relative amount (the same plants for
 every candidate), and takes the mean or the worst cost.
@@ -113,7 +114,8 @@ def _value(params: SystemParams, path: str) -> float:
 
 @dataclass(frozen=True)
 class TuneResult:
-    """The tuned parameters, their cost against the start's, and every evaluation."""
+    """The tuned parameters, their cost against the start's, and every evaluation.
+    ``feasible``: whether they meet the constraints (if no candidate did, ``best`` is the start)."""
 
     spec: TuneSpec
     best: SystemParams
@@ -121,6 +123,7 @@ class TuneResult:
     best_cost: float
     start_cost: float
     history: pd.DataFrame
+    feasible: bool
 
 
 def _metric(spec: TuneSpec, name: str) -> str:
@@ -132,6 +135,7 @@ class _Evaluator:
 
     def __init__(self, spec: TuneSpec, run: Callable[[list[SystemParams]], pd.DataFrame]) -> None:
         self.spec, self.run, self.plants = spec, run, spec.plants()
+        self.voltage_limit_v = spec.base.saturation.voltage_limit_v
         self.rows: list[dict[str, Any]] = []
         self.generation = 0
         start_metrics = self._metrics(spec.start()[None, :])
@@ -154,7 +158,8 @@ class _Evaluator:
             per_plant, feasible = [], True
             for _, row in rows.iterrows():
                 ok = (row["status"] == "success" and not bool(row["limit_cycle"]) and row["short_circuit_time_s"] == 0.0
-                      and row["tail_peak_to_peak_m"] <= self.spec.max_tail_swing_m)
+                      and row["tail_peak_to_peak_m"] <= self.spec.max_tail_swing_m
+                      and row["peak_voltage_cmd_v"] <= self.voltage_limit_v * (1.0 + 1e-12))
                 feasible = feasible and ok
                 per_plant.append(sum(w * abs(float(row[_metric(self.spec, n)])) / self.norm[n]
                                      for n, w in self.spec.objective.items()) if ok else math.nan)
@@ -230,7 +235,9 @@ def tune(spec: TuneSpec, *, scheduler: str | None = None, progress: bool = False
     history = pd.DataFrame(evaluate.rows)
     best_x = result.x if result.fun < start_cost else start
     best_values = {b.path: b.from_search(v) for b, v in zip(spec.parameters, best_x)}
-    return TuneResult(spec, spec.candidate(best_x), best_values, float(min(result.fun, start_cost)), start_cost, history)
+    best_cost = float(min(result.fun, start_cost))
+    return TuneResult(spec, spec.candidate(best_x), best_values, best_cost, start_cost, history,
+                      feasible=bool(history["feasible"].any()))
 
 
 # --- the spec file ------------------------------------------------------------------------------------
@@ -356,7 +363,7 @@ def run_tune(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | Non
         "objective": spec.objective, "robust_samples": spec.robust_samples, "robust": spec.robust,
         "spread": spec.spread, "max_tail_swing_m": spec.max_tail_swing_m, "start_cost": result.start_cost, "best_cost": result.best_cost,
         "start_values": {b.path: b.from_search(v) for b, v in zip(spec.parameters, spec.start())},
-        "best_values": result.best_values, "evaluations": len(result.history),
+        "best_values": result.best_values, "evaluations": len(result.history), "feasible": result.feasible,
         "metrics_before": before.metrics, "metrics_after": after.metrics,
     })
     return result
@@ -370,6 +377,8 @@ def plot_convergence(result: TuneResult) -> Any:
     _, ax = plt.subplots(figsize=(7.0, 4.2), layout="constrained")
     feasible = result.history[result.history["feasible"]]
     per_generation = feasible.groupby("generation")["cost"].min()
+    if per_generation.empty:
+        ax.text(0.5, 0.5, "no candidate met the constraints", transform=ax.transAxes, ha="center")
     ax.plot(per_generation.index, per_generation.values, "o", ms=3, color="0.6", label="generation best")
     ax.plot(per_generation.index, per_generation.cummin().values, lw=1.8, label="best so far")
     ax.axhline(result.start_cost, color="0.4", ls=":", lw=0.9, label="start")

@@ -271,13 +271,14 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats,
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def integrate_batch(
-    p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, tracked, velocity, stop_mode, initial, reference, band,
-    tail, metrics, stats, status,
+    p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, tracked, velocity, stop_mode, peak_of, initial, reference,
+    band, tail, metrics, peaks, stats, status,
 ):
     """Run variant ``v`` (row ``p[v]``, start ``x0[v]``, duration ``t_end[v]``) in parallel
     over the cores, through :func:`integrate` and the metrics function of a single run, and
-    fill ``metrics[v]`` (N_METRICS), ``stats[v]`` (N_STATS) and ``status[v]``. The signal
-    columns ``tracked``, ``velocity`` and ``stop_mode`` feed the metrics (time is column 0)."""
+    fill ``metrics[v]`` (N_METRICS), ``peaks[v]`` (the largest magnitude of signal column
+    ``peak_of``), ``stats[v]`` (N_STATS) and ``status[v]``. The signal columns ``tracked``,
+    ``velocity`` and ``stop_mode`` feed the metrics (time is column 0)."""
     for v in prange(p.shape[0]):
         n_out = output_rows(t_end[v], dt_out)
         out = np.full((n_out, N_SIGNALS), np.nan)
@@ -294,9 +295,14 @@ def integrate_batch(
             speed = out[:, velocity].copy()
             stops = out[:, stop_mode].copy()
             step_metrics_kernel(time_s, signal, speed, stops, initial[v], reference[v], band, tail, metrics[v])
+            peak = 0.0
+            for row in range(n_out):
+                peak = max(peak, abs(out[row, peak_of]))
+            peaks[v] = peak
         else:
             for k in range(N_METRICS):
                 metrics[v, k] = math.nan
+            peaks[v] = math.nan
 
 
 __all__ = ["N_STATS", "N_WORK", "integrate", "integrate_batch", "output_rows", "settle_modes", "start"]

@@ -1,0 +1,54 @@
+"""The controller comparison (``edmsim.analysis.compare``): effort and chattering measure
+what they say on a known waveform, and a small-budget comparison tunes every contender,
+keeps the linear-tuned PID within the amplifier's limit and writes its report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from edmsim import SystemParams
+from edmsim.analysis.compare import CONTENDERS, control_costs, run_compare
+
+
+class _Trace:
+    def __init__(self, t: np.ndarray, u: np.ndarray) -> None:
+        self.time_s, self._u = t, u
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        assert name == "voltage_cmd_v"
+        return self._u
+
+
+def test_a_500_hz_relay_of_24_v_has_24_v_rms_and_48_kv_per_s_of_chattering() -> None:
+    t = np.linspace(0.0, 1.0, 200_001)
+    u = 24.0 * np.sign(np.sin(2 * np.pi * 500.0 * t + 0.1))
+    costs = control_costs(_Trace(t, u))  # type: ignore[arg-type]
+    assert costs["voltage_effort_v_rms"] == pytest.approx(24.0, rel=1e-3)
+    assert costs["chattering_v_per_s"] == pytest.approx(1000 * 48.0, rel=2e-3)  # 1000 flips of 48 V a second
+    flat = control_costs(_Trace(t, np.full_like(t, 3.0)))  # type: ignore[arg-type]
+    assert flat == {"voltage_effort_v_rms": pytest.approx(3.0), "chattering_v_per_s": 0.0}
+
+
+def test_a_small_comparison_tunes_every_contender_and_writes_its_report(preset: SystemParams, tmp_path: Path) -> None:
+    base = preset.with_values({"experiment.servo_duration_s": 0.2, "solver.output_interval_s": 1e-4})
+    results = run_compare(base, tmp_path, "test", generations=2, population=3, experiments=("servo",), progress=False)
+    entries = results["servo"]
+    assert [e.contender.label for e in entries] == [c.label for c in CONTENDERS]
+    linear_tuned = entries[0]
+    assert linear_tuned.contender.tuned_on == "linear"
+    # tuned within the amplifier's limit on the linear model: its own initial command stays below 24 V
+    e0 = base.experiment.initial_electrode_position_m - base.experiment.servo_target_position_m
+    assert linear_tuned.values["controller.kp_v_per_m"] * e0 <= base.saturation.voltage_limit_v * (1 + 1e-9)
+    for e in entries:
+        assert e.result.model == "nonlinear" and e.result.params.controller.kind == e.contender.kind
+        assert e.evaluations == 1 + 3 * 3 * len(e.contender.bounds)  # the start, then 3 generations of 3 per parameter
+    report = (tmp_path / "compare.md").read_text(encoding="utf-8")
+    assert "lowest cost" in report and report.count("\n| ") >= 6
+    doc = json.loads((tmp_path / "compare.json").read_text(encoding="utf-8"))
+    assert set(doc["servo"]) == {c.label for c in CONTENDERS}
+    assert (tmp_path / "compare_servo.png").stat().st_size > 0
+    assert len(list((tmp_path / "tuned").glob("servo_*.toml"))) == 5
