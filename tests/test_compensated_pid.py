@@ -22,7 +22,8 @@ def _position(params: SystemParams) -> np.ndarray:
 
 
 def test_with_every_compensation_off_it_is_the_pid(preset: SystemParams) -> None:
-    off = preset.with_values({**KIND, "controller.friction_feedforward": False, "controller.dead_zone_inverse": False})
+    off = preset.with_values({**KIND, "controller.friction_feedforward": False, "controller.dead_zone_inverse": False,
+                              "controller.backlash_inverse": False})
     np.testing.assert_allclose(_position(off), _position(preset), rtol=0, atol=1e-12)
 
 
@@ -68,3 +69,20 @@ def test_dead_zone_inverse_brings_the_servo_back_to_the_one_without_a_dead_band(
 def test_breakaway_below_coulomb_is_refused(preset: SystemParams) -> None:
     with pytest.raises(ParameterError, match=r"controller\.breakaway_torque_nm = 0\.001 is not allowed"):
         preset.with_values({**KIND, "controller.coulomb_torque_nm": 2e-3, "controller.breakaway_torque_nm": 1e-3})
+
+
+@pytest.mark.parametrize("widening", [5.0, 20.0])
+def test_backlash_inverse_removes_the_limit_cycle_of_the_position_loop(preset: SystemParams, widening: float) -> None:
+    """With 5x and 20x the preset's backlash the PID's integral action hunts across the gap
+    (MODEL.md: a real nonlinear effect); the switching inverse on the measured deflection
+    keeps the motor on the driving flank, and the hunting stops (friction compensation and
+    dead-zone inverse off, so the backlash inverse alone is tested)."""
+    plant = preset.with_values({"experiment.servo_duration_s": 1.0,
+                                "backlash.half_width_rad": widening * preset.backlash.half_width_rad})
+    plain = simulate(plant, "servo", "nonlinear").metrics
+    inverse = simulate(plant.with_values({**KIND, "controller.friction_feedforward": False,
+                                          "controller.dead_zone_inverse": False}), "servo", "nonlinear").metrics
+    assert plain["limit_cycle"] and plain["tail_peak_to_peak_m"] > 10e-6, "precondition: the PID hunts"
+    assert not inverse["limit_cycle"]
+    assert inverse["tail_peak_to_peak_m"] < 0.01 * plain["tail_peak_to_peak_m"]
+    assert inverse["itae_m_s2"] < plain["itae_m_s2"]

@@ -125,7 +125,8 @@ COMPONENT = Component(
     modes=MODES,
     guards=GUARDS,
     inputs=(Input("voltage_cmd_v"), Input("workpiece_position_m", default=-math.inf)),
-    outputs=("electrode_position_m", "electrode_velocity_m_s", "on_workpiece", "motor_speed_rad_s"),
+    outputs=("electrode_position_m", "electrode_velocity_m_s", "on_workpiece", "motor_speed_rad_s",
+             "backlash_deflection_rad"),
     signals=SIGNALS,
 )
 
@@ -186,8 +187,10 @@ def kinetic_energy(x, m, p):
 
 @jit
 def outputs(t, x, m, c, p):
-    """Electrode position and velocity; 1.0 while the electrode is on the workpiece; motor speed."""
-    return electrode_position(x, p), -p[R] * x[WS], 1.0 if m[M_STOP] == ST_BLOCKED else 0.0, x[WM]
+    """Electrode position and velocity; 1.0 while the electrode is on the workpiece; motor
+    speed; the gear's deflection ``theta_m / n - theta_s`` (the motor's lead over the screw)."""
+    phi = 0.0 if m[M_BACKLASH] == BL_RIGID else x[THM] / p[N] - x[THS]
+    return electrode_position(x, p), -p[R] * x[WS], 1.0 if m[M_STOP] == ST_BLOCKED else 0.0, x[WM], phi
 
 
 @inline

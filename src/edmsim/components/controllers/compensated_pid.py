@@ -1,6 +1,7 @@
 """PID with model-based compensation of the servo's nonlinearities: the PID of
-:mod:`.pid`, plus a Coulomb/Stribeck friction feed-forward and a dead-zone inverse, each
-switched on and off on its own; the sum is limited and clamped as the PID's.
+:mod:`.pid`, plus a Coulomb/Stribeck friction feed-forward, a dead-zone inverse and a
+backlash inverse, each switched on and off on its own; the sum is limited and clamped as
+the PID's.
 
 * Friction feed-forward (Armstrong-Hélouvry, Dupont & Canudas de Wit, *Automatica* 30(7),
   1994, sec. 5.2): the voltage that produces the friction torque in steady state,
@@ -15,8 +16,18 @@ switched on and off on its own; the sum is limited and clamped as the PID's.
   band of half width ``d`` maps back to ``u`` wherever ``|u| >= smoothing``; the smoothing
   keeps the command continuous through zero. Width from the plant's block or the user's.
 
-The controller measures the motor speed (an encoder on the motor, as servo drives have).
-Backlash compensation is not part of this controller yet.
+* Backlash inverse (Tao & Kokotović 1996, ch. 4, the switching inverse ``v = u_d + b d``
+  that places the driving side on the flank in the direction ``d`` of the desired motion):
+  applied to the error, with the gear's deflection ``phi = theta_m / n - theta_s`` measured
+  by the motor encoder and the electrode's scale, ``e_c = e + r (b d - phi)`` (``r`` the
+  lead over 2 pi). This is the error of a motor-side position loop whose reference carries
+  the inverse, ``e_c = z0 - r (theta_m / n - b d) - z_ref``: in contact on the right flank
+  ``phi = b d`` and ``e_c = e``; inside the gap the loop drives the motor across it at once.
+  ``d = sat(e / backlash_direction_band_m)``, a smooth switch. Half width from the plant's
+  block or the user's.
+
+The controller measures the motor speed and angle (an encoder on the motor) and the
+electrode position (a linear scale), as EDM axes have.
 """
 
 from __future__ import annotations
@@ -57,6 +68,10 @@ class CompensatedPIDParams(ControllerParams):
     dead_zone_from_model: bool = True
     dead_zone_half_width_v: float = _num(ge=0, default=0.0)
     dead_zone_smoothing_v: float = _num(gt=0, default=0.01)
+    backlash_inverse: bool = True
+    backlash_from_model: bool = True
+    backlash_half_width_rad: float = _num(ge=0, default=0.0)
+    backlash_direction_band_m: float = _num(gt=0, default=1e-6)
 
     def _check(self) -> None:
         if self.breakaway_torque_nm < self.coulomb_torque_nm:
@@ -71,8 +86,11 @@ Params = CompensatedPIDParams
 PARAMS = pid.PARAMS + (
     "friction_on", "resistance_over_kt_ohm_a_per_nm", "coulomb_nm", "breakaway_nm", "stribeck_rad_s",
     "speed_band_rad_s", "command_band_v", "dead_zone_on", "dead_zone_v", "dead_zone_smoothing_v",
+    "backlash_on", "backlash_half_width_rad", "screw_radius_m", "direction_band_m",
 )
-(FR_ON, R_OVER_KT, TC, TS, WS, W_BAND, U_BAND, DZ_ON, DZ, DZ_EPS) = slots(PARAMS, *PARAMS[len(pid.PARAMS):])
+(FR_ON, R_OVER_KT, TC, TS, WS, W_BAND, U_BAND, DZ_ON, DZ, DZ_EPS, BL_ON, BL_B, SCREW_R, D_BAND) = slots(
+    PARAMS, *PARAMS[len(pid.PARAMS):]
+)
 
 
 def pack(params: SystemParams) -> tuple[float, ...]:
@@ -86,17 +104,20 @@ def pack(params: SystemParams) -> tuple[float, ...]:
     else:
         on, tc, ts, ws = True, c.coulomb_torque_nm, c.breakaway_torque_nm, c.stribeck_velocity_rad_s
     width = (dz.half_width_v if dz.enabled else 0.0) if c.dead_zone_from_model else c.dead_zone_half_width_v
+    bl = params.backlash
+    gap = (bl.half_width_rad if bl.enabled else 0.0) if c.backlash_from_model else c.backlash_half_width_rad
     return pid.pack_gains(c, params.saturation) + (
         float(c.friction_feedforward and on), m.armature_resistance_ohm / m.torque_constant_nm_per_a, tc, ts,
         ws, c.friction_speed_band_rad_s, c.friction_command_band_v, float(c.dead_zone_inverse), width,
-        c.dead_zone_smoothing_v,
+        c.dead_zone_smoothing_v, float(c.backlash_inverse), gap, params.drivetrain.lead_m / (2.0 * math.pi),
+        c.backlash_direction_band_m,
     )
 
 
 COMPONENT = Component(
     name="compensated_pid",
     module=__name__,
-    description="PID with friction feed-forward and a dead-zone inverse.",
+    description="PID with friction feed-forward, a dead-zone inverse and a backlash inverse.",
     params=PARAMS,
     pack=pack,
     states=pid.STATES,
@@ -104,11 +125,22 @@ COMPONENT = Component(
     guards=(Guard("integrator", "clamp margin of the compensated command", same_surface=True),),
     memory=pid.MEMORY,
     time_event=True,
-    inputs=(Input("control_error_m"), Input("motor_speed_rad_s")),
-    feedthrough=("control_error_m", "motor_speed_rad_s"),
+    inputs=(Input("control_error_m"), Input("motor_speed_rad_s"), Input("backlash_deflection_rad")),
+    feedthrough=("control_error_m", "motor_speed_rad_s", "backlash_deflection_rad"),
     outputs=("voltage_cmd_v",),
-    signals=(Signal("compensation_v", "friction feed-forward and dead-zone inverse added to the PID"),),
+    signals=(
+        Signal("compensation_v", "friction feed-forward and dead-zone inverse added to the PID"),
+        Signal("backlash_correction_m", "backlash inverse added to the error, r (b d - phi)"),
+    ),
 )
+
+
+@jit
+def backlash_correction(e, phi, p):
+    """``r (b d - phi)`` with ``d = sat(e / band)``: the switching inverse on the error."""
+    if p[BL_ON] < 0.5 or p[BL_B] == 0.0:
+        return 0.0
+    return p[SCREW_R] * (p[BL_B] * saturation(e / p[D_BAND], 1.0) - phi)
 
 
 @jit
@@ -135,22 +167,26 @@ def total(x, c, p, e, omega):
 
 
 @jit
-def outputs(t, x, m, c, p, e, omega):
+def outputs(t, x, m, c, p, e, omega, phi):
+    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
     return (pid.limit(total(x, c, p, e, omega), p),)
 
 
 @jit
-def derivatives(t, x, m, c, p, e, omega, dx):
+def derivatives(t, x, m, c, p, e, omega, phi, dx):
+    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
     pid.derivatives(t, x, m, c, p, e, dx)
 
 
 @jit
-def guards(t, x, m, c, p, e, omega, g):
+def guards(t, x, m, c, p, e, omega, phi, g):
+    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
     pid.clamp_guard(x, m, c, p, e, total(x, c, p, e, omega), g)
 
 
 @jit
-def transition(k, t, x, m, c, p, e, omega):
+def transition(k, t, x, m, c, p, e, omega, phi):
+    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
     pid.transition(k, t, x, m, c, p, e)
 
 
@@ -164,22 +200,27 @@ def _sampled_compensation(c, p, e, omega):
 
 
 @jit
-def sample(t, x, m, c, p, e, omega):
+def sample(t, x, m, c, p, e, omega, phi):
+    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
     pid.sample_with(t, c, p, e, _sampled_compensation(c, p, e, omega))
 
 
 @jit
-def start(x, p, e, omega):
+def start(x, p, e, omega, phi):
+    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
     pid.start(x, p, e)
 
 
 @jit
-def initialise(t, x, m, c, p, e, omega):
+def initialise(t, x, m, c, p, e, omega, phi):
+    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
     c[pid.C_EPREV] = e
     pid.initialise_with(t, m, c, p, e, _sampled_compensation(c, p, e, omega))
 
 
 @jit
-def record(t, x, m, c, p, e, omega, row):
+def record(t, x, m, c, p, e, omega, phi, row):
+    row[1] = backlash_correction(e, phi, p)
+    e = e + row[1]
     u = pid.unlimited(x, c, p, e)
     row[0] = 0.0 if p[pid.TSAMP] > 0.0 else compensation(u, omega, p)
