@@ -8,6 +8,8 @@ True
 
 from __future__ import annotations
 
+from . import batch
+from .comparison import Comparison, compare
 from .components.controllers.pid import PIDParams
 from .config import load_config, parse_config, to_toml
 from .experiments import EXPERIMENTS, Experiment, simulate
@@ -32,6 +34,7 @@ __all__ = [
     "EXPERIMENTS",
     "PRESETS",
     "BacklashParams",
+    "Comparison",
     "DeadZoneParams",
     "DrivetrainParams",
     "Experiment",
@@ -47,6 +50,8 @@ __all__ = [
     "SimulationResult",
     "SolverParams",
     "SystemParams",
+    "batch",
+    "compare",
     "get_preset",
     "lee2016",
     "load_config",

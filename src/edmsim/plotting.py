@@ -21,7 +21,10 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from .result import SimulationResult
 
-__all__ = ["plot_signal", "plot_tracked", "save_figure"]
+__all__ = ["plot_signal", "plot_signals", "plot_tracked", "save_figure"]
+
+SETTLING_BAND = 0.02
+"""The settling band of the metrics (2 % of the travel), drawn around the final value."""
 
 _STYLE = {"linear": {"color": "tab:blue", "ls": "--"}, "nonlinear": {"color": "tab:red", "ls": "-"}}
 
@@ -63,6 +66,54 @@ def plot_signal(
     ax.grid(True, alpha=0.3)
     ax.legend()
     return ax
+
+
+def plot_signals(
+    results: Sequence[SimulationResult],
+    signals: Sequence[str],
+    *,
+    labels: Sequence[str] | None = None,
+    window_ms: tuple[float, float] | None = None,
+) -> list[Axes]:
+    """Any signals of several results on stacked axes sharing time, each in its display
+    unit, optionally only ``window_ms = (start, stop)``. The experiment's tracked signal gets
+    its reference and the settling band of the first result (2 % of its travel around its
+    final value)."""
+    plt = _pyplot()
+    if not signals:
+        raise ValueError("signals = () is not allowed: name at least one signal, e.g. 'gap_m'.")
+    for name in signals:
+        for res in results:
+            res[name]  # a KeyError that lists the available signals
+    fig, axes = plt.subplots(len(signals), 1, sharex=True, squeeze=False, layout="constrained",
+                             figsize=(7.5, 1.2 + 2.2 * len(signals)))
+    spec = results[0].experiment
+    for ax, name in zip(axes[:, 0], signals):
+        reference = spec.reference(results[0].params) if name == spec.tracked else None
+        plot_signal(results, name, ax, reference=reference, labels=labels)
+        if name == spec.tracked:
+            first = results[0]
+            shown = display(name, np.concatenate([r[name] for r in results]))
+            final, travel = first[name][-1], first[name][-1] - spec.initial(first.params)
+            ax.axhspan((final - SETTLING_BAND * abs(travel)) * shown.scale, (final + SETTLING_BAND * abs(travel)) * shown.scale,
+                       color="0.85", alpha=0.6, lw=0, label=f"settling band ({labels[0] if labels else first.model})")
+            ax.legend()
+        if ax is not axes[-1, 0]:
+            ax.set_xlabel("")
+    if window_ms is not None:
+        time = display("time_s", np.concatenate([res.time_s for res in results]))
+        start, stop = (w * 1e-3 * time.scale for w in window_ms)
+        axes[-1, 0].set_xlim(start, stop)
+        for ax, name in zip(axes[:, 0], signals):
+            shown = display(name, np.concatenate([r[name] for r in results]))
+            inside = [r[name][(r.time_s >= window_ms[0] * 1e-3) & (r.time_s <= window_ms[1] * 1e-3)] for r in results]
+            inside = [v for v in inside if v.size]
+            if inside:
+                low, high = min(v.min() for v in inside), max(v.max() for v in inside)
+                pad = 0.1 * (high - low) or 0.05 * max(abs(high), 1e-30)
+                ax.set_ylim((low - pad) * shown.scale, (high + pad) * shown.scale)
+    fig.suptitle(spec.title)
+    return list(axes[:, 0])
 
 
 def plot_tracked(results: Sequence[SimulationResult], ax: Axes | None = None, **kwargs: Any) -> Axes:

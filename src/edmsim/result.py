@@ -116,8 +116,18 @@ class SimulationResult:
         write_atomic(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))
         return path
 
-    def plot(self, ax: Axes | None = None, **kwargs: Any) -> Axes:
-        """Plot the tracked signal against time (ms, um or rad/s); returns the axes."""
-        from .plotting import plot_tracked
+    def plot(
+        self, *signals: str, window_ms: tuple[float, float] | None = None, ax: Axes | None = None, **kwargs: Any
+    ) -> Any:
+        """Without ``signals``: the tracked signal against time with its reference; returns
+        the axes. With signals (``result.plot("current_a", "motor_voltage_v")``): each on its
+        own stacked axes in its display unit, with the reference and settling band on the
+        tracked one, optionally for ``window_ms = (start, stop)``; returns the list of axes."""
+        from .plotting import plot_signals, plot_tracked
 
-        return plot_tracked([self], ax=ax, **kwargs)
+        if signals:
+            return plot_signals([self], signals, window_ms=window_ms)
+        ax = plot_tracked([self], ax=ax, **kwargs)
+        if window_ms is not None:
+            ax.set_xlim(*window_ms)
+        return ax

@@ -1,0 +1,70 @@
+"""Compare runs in Python: several models, parameter sets or controllers on one experiment,
+overlaid, with their metrics as one table."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import pandas as pd
+
+from .experiments import Model, simulate
+from .params import ParameterError, SystemParams
+from .result import SimulationResult
+
+__all__ = ["Comparison", "compare"]
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Labelled runs of one experiment: ``metrics`` (a DataFrame, one row per label) and ``plot()``."""
+
+    results: dict[str, SimulationResult]
+
+    @property
+    def metrics(self) -> pd.DataFrame:
+        """Every run's metrics, one row per label (units in the column names)."""
+        return pd.DataFrame({label: r.metrics for label, r in self.results.items()}).T
+
+    def plot(self, *signals: str, window_ms: tuple[float, float] | None = None) -> Any:
+        """The runs overlaid: the tracked signal by default, or any ``signals`` on stacked
+        axes (see :meth:`SimulationResult.plot`); returns the list of axes."""
+        from .plotting import plot_signals
+
+        runs = list(self.results.values())
+        names = signals or (runs[0].experiment.tracked,)
+        return plot_signals(runs, names, labels=list(self.results), window_ms=window_ms)
+
+
+def compare(
+    runs: Mapping[str, SystemParams | tuple[SystemParams, Model]] | Sequence[SystemParams],
+    experiment: str = "edm",
+    model: Model = "nonlinear",
+) -> Comparison:
+    """Run each entry on ``experiment`` and return the :class:`Comparison`.
+
+    ``runs`` maps labels to parameter sets, or to ``(parameter set, model)`` pairs (a set
+    alone runs on ``model``); a plain sequence is labelled ``run 0``, ``run 1``, ...
+
+    >>> import edmsim
+    >>> p = edmsim.lee2016()
+    >>> c = edmsim.compare({"linear": (p, "linear"), "nonlinear": p}, "servo")
+    >>> list(c.metrics.index)
+    ['linear', 'nonlinear']
+    """
+    if isinstance(runs, Mapping):
+        entries = dict(runs)
+    elif isinstance(runs, Sequence) and not isinstance(runs, (str, bytes)):
+        entries = {f"run {k}": v for k, v in enumerate(runs)}
+    else:
+        raise ParameterError(f"runs = {runs!r} has the wrong type: expected a dict of label -> SystemParams.")
+    if not entries:
+        raise ParameterError("runs = {} is not allowed: give at least one parameter set.")
+    results = {}
+    for label, entry in entries.items():
+        params, run_model = entry if isinstance(entry, tuple) else (entry, model)
+        if not isinstance(params, SystemParams):
+            raise ParameterError(f"runs[{label!r}] = {params!r} has the wrong type: expected SystemParams.")
+        results[str(label)] = simulate(params, experiment, run_model)
+    return Comparison(results)
