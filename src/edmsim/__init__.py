@@ -29,6 +29,7 @@ from .params import (
 )
 from .presets import PRESETS, get_preset, lee2016
 from .result import SimulationError, SimulationResult
+from .stepping import Stepper
 
 __all__ = [
     "EXPERIMENTS",
@@ -49,6 +50,7 @@ __all__ = [
     "SimulationError",
     "SimulationResult",
     "SolverParams",
+    "Stepper",
     "SystemParams",
     "batch",
     "compare",

@@ -49,7 +49,8 @@ C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
 
 MAX_EVENTS = 200_000
 MAX_SETTLE = 8  # transitions at one instant before the modes are called inconsistent
-N_WORK = 12  # scratch rows of the integrator
+N_WORK = 13  # scratch rows of the integrator; row 12, slot 0 carries the step size between calls
+H_ROW = 12
 
 
 @jit
@@ -152,22 +153,33 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats,
     ``work`` (N_WORK, N_STATES) scratch whose row 0 holds the final state, ``mode``
     (N_MODES) zeros, ``mem`` (N_MEMORY) zeros and ``g`` (2, N_GUARDS) scratch.
     """
+    for j in range(N_STATES):
+        work[0, j] = x0[j]
+    if not start(work[0], mode, mem, p, g[1]):
+        return STATUS_TOO_MANY_EVENTS
+    record(0.0, work[0], mode, mem, p, out, 0)
+    work[H_ROW, 0] = min(max_step, 1e-7, t_end)
+    return advance(p, 0.0, t_end, dt_out, 1, rtol, atol, max_step, max_steps, out[1:], stats, work, mode, mem, g)
+
+
+@jit
+def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, out, stats, work, mode, mem, g):
+    """Continue from the state in ``work[0]`` at ``t0``, with the modes and memory as they
+    are, to ``t_end``; returns the status code and leaves the state in ``work[0]``.
+
+    Row ``j`` of ``out`` receives the signals at ``(k_first + j) dt_out``, for the output
+    times in ``(t0, t_end]``; ``work[H_ROW, 0]`` carries the step size from one call to the
+    next (a stepping controller calls this once per control period)."""
     ns = N_STATES
     n_out = out.shape[0]
-    for j in range(ns):
-        work[0, j] = x0[j]
     y, f0, k2, k3, k4, k5, k6 = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
     f1, tmp, y1, err, yi = work[7], work[8], work[9], work[10], work[11]
     g_end, g_tmp = g[0], g[1]
-
-    if not start(y, mode, mem, p, g_tmp):
-        return STATUS_TOO_MANY_EVENTS
-    t = 0.0
-    record(t, y, mode, mem, p, out, 0)
-    k_out = 1
+    t = t0
+    j_out = 0
     rhs(t, y, mode, mem, p, f0)
     stats[ST_RHS] += 1
-    h = min(max_step, 1e-7, t_end)
+    h = work[H_ROW, 0]
     status = STATUS_OK
     while t < t_end * (1.0 - 1e-14):
         if stats[ST_STEPS] + stats[ST_REJECTED] >= max_steps:
@@ -230,12 +242,12 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats,
             h_done = h
         t_new = t_stop if hit else t + h_done
         # outputs inside (t, t_new]
-        while k_out < n_out and k_out * dt_out <= t_new * (1.0 + 1e-13):
-            tk = k_out * dt_out
+        while j_out < n_out and (k_first + j_out) * dt_out <= t_new * (1.0 + 1e-13):
+            tk = (k_first + j_out) * dt_out
             s = (tk - t) / h_done if h_done > 0.0 else 1.0
             _hermite(y, f0, y1, f1, h_done, min(max(s, 0.0), 1.0), yi)
-            record(tk, yi, mode, mem, p, out, k_out)
-            k_out += 1
+            record(tk, yi, mode, mem, p, out, j_out)
+            j_out += 1
         for j in range(ns):
             y[j] = y1[j]
             f0[j] = f1[j]
@@ -262,10 +274,11 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats,
             h = max(h_done, 0.5 * h)
         else:
             h = h_prop if hit else h * factor
+    work[H_ROW, 0] = h
     if status == STATUS_OK:
-        while k_out < n_out:  # rounding at the very end: the final state
-            record(k_out * dt_out, y, mode, mem, p, out, k_out)
-            k_out += 1
+        while j_out < n_out:  # rounding at the very end: the final state
+            record((k_first + j_out) * dt_out, y, mode, mem, p, out, j_out)
+            j_out += 1
     return status
 
 
@@ -305,4 +318,16 @@ def integrate_batch(
             peaks[v] = math.nan
 
 
-__all__ = ["N_STATS", "N_WORK", "integrate", "integrate_batch", "output_rows", "settle_modes", "start"]
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
+def advance_batch(p, t0, t_end, rtol, atol, max_step, max_steps, out, stats, work, mode, mem, g, status):
+    """:func:`advance` for many independent copies at once, in parallel over the cores:
+    copy ``v`` has row ``p[v]``, state ``work[v, 0]``, ``mode[v]``, ``mem[v]``; ``out[v]``
+    (1, N_SIGNALS) receives its signals at ``t_end``; ``stats[v]`` is reset first."""
+    for v in prange(p.shape[0]):
+        for k in range(N_STATS):
+            stats[v, k] = 0
+        status[v] = advance(p[v], t0, t_end, t_end, 1, rtol, atol, max_step, max_steps, out[v], stats[v], work[v],
+                            mode[v], mem[v], g[v])
+
+
+__all__ = ["N_STATS", "N_WORK", "advance", "advance_batch", "integrate", "integrate_batch", "output_rows", "settle_modes", "start"]

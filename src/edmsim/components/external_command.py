@@ -1,0 +1,32 @@
+"""A voltage command set from outside the model (a Python controller or an RL agent), held
+between calls of :class:`edmsim.Stepper`: the input of the stepping API."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .._jit import jit
+from .base import Component
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..params import SystemParams
+
+
+def pack(params: SystemParams) -> tuple[float]:
+    return (0.0,)
+
+
+COMPONENT = Component(
+    name="external_command",
+    module=__name__,
+    description="A held voltage command set from outside the model.",
+    params=("command_v",),
+    pack=pack,
+    outputs=("voltage_cmd_v",),
+)
+
+
+@jit
+def outputs(t, x, m, c, p):
+    """The command the caller set, held (zero-order hold)."""
+    return (p[0],)

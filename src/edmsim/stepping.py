@@ -1,0 +1,127 @@
+"""The stepping API: advance the plant (and the EDM process) by one control period under a
+command from Python, so that any Python controller or RL agent can drive the compiled model.
+
+The system is the servo drive with an :mod:`external command <edmsim.components.external_command>`
+as its input, plus the averaged process and the gap-voltage sensor in the ``edm``
+experiment. Between calls the command is held (zero-order hold), as a sampled controller's.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+
+from .components import external_command, gap_sensor, servo_drive
+from .components.process import average
+from .experiments import Model
+from .params import ParameterError, SystemParams
+from .result import SimulationError
+from .solver import status as S
+from .system import System
+
+__all__ = ["Stepper", "stepping_system"]
+
+
+@cache
+def stepping_system(experiment: str) -> System:
+    """The system a :class:`Stepper` advances: ``servo`` (no workpiece) or ``edm``."""
+    if experiment == "servo":
+        return System([servo_drive.COMPONENT, external_command.COMPONENT])
+    if experiment == "edm":
+        return System([servo_drive.COMPONENT, external_command.COMPONENT, average.COMPONENT, gap_sensor.COMPONENT])
+    raise ParameterError(f"experiment = {experiment!r} is not allowed for stepping: choose 'servo' or 'edm'.")
+
+
+class Stepper:
+    """Advance ``params`` on ``experiment`` one ``control_period_s`` at a time.
+
+    >>> import edmsim
+    >>> stepper = edmsim.Stepper(edmsim.lee2016(), "edm", control_period_s=1e-4)
+    >>> signals = stepper.reset()
+    >>> round(signals["gap_m"] * 1e6)  # the electrode starts 280 um above the workpiece
+    280
+    >>> signals = stepper.step(5.0)  # 5 V on the drive for 0.1 ms
+    >>> stepper.time_s
+    0.0001
+
+    ``signals`` maps every signal name of the system (SI, unit in the name) to its value
+    at the end of the period; ``state`` the continuous states. The solver settings are
+    ``params.solver`` (its ``output_interval_s`` is not used).
+    """
+
+    def __init__(
+        self, params: SystemParams, experiment: str = "edm", *, control_period_s: float = 2e-4,
+        model: Model = "nonlinear",
+    ) -> None:
+        if not isinstance(params, SystemParams):
+            raise ParameterError(f"params = {params!r} has the wrong type: expected SystemParams.")
+        if not (isinstance(control_period_s, (int, float)) and np.isfinite(control_period_s) and control_period_s > 0):
+            raise ParameterError(f"control_period_s = {control_period_s!r} is not allowed: it must be a finite number > 0.")
+        self.system = stepping_system(experiment)
+        self.control_period_s = float(control_period_s)
+        self._command = self.system.param_index("external_command.command_v")
+        self.params = params.model(model)
+        n = self.system
+        self._work = np.zeros((n.module.N_WORK, n.n_states))
+        self._mode = np.zeros(max(n.n_modes, 1), np.int64)
+        self._mem = np.zeros(max(n.n_memory, 1))
+        self._g = np.zeros((2, max(n.n_guards, 1)))
+        self._row = np.zeros((1, n.n_signals))
+        self._stats = np.zeros(S.N_STATS, np.int64)
+        self.reset()
+
+    def reset(self, params: SystemParams | None = None) -> dict[str, float]:
+        """Back to t = 0 (with new ``params`` if given); returns the signals at the start."""
+        if params is not None:
+            self.params = params
+        self._p = self.system.pack(self.params)
+        self._atol = self.system.atol(self.params.solver)
+        self.time_s, self._steps = 0.0, 0
+        self._work[:] = 0.0
+        self._mode[:] = 0
+        self._mem[:] = 0.0
+        self._work[0] = self.system.initial_state(self._p)
+        if not self.system.module.start(self._work[0], self._mode, self._mem, self._p, self._g[1]):
+            raise SimulationError("the initial modes cannot be made consistent with the state.")
+        self._work[self.system.module.H_ROW, 0] = min(self.params.solver.max_step_s, 1e-7)
+        self.system.module.record(0.0, self._work[0], self._mode, self._mem, self._p, self._row, 0)
+        return self.signals
+
+    def step(self, command_v: float) -> dict[str, float]:
+        """Hold ``command_v`` on the drive for one control period; returns the signals then."""
+        self.advance(command_v)
+        return self.signals
+
+    def advance(self, command_v: float) -> None:
+        """:meth:`step` without building the signal dict (read :attr:`row` for speed)."""
+        command = float(command_v)
+        if not np.isfinite(command):
+            raise ParameterError(f"command_v = {command_v!r} is not allowed: it must be a finite voltage.")
+        self._p[self._command] = command
+        solver = self.params.solver
+        t0 = self.time_s
+        t1 = (self._steps + 1) * self.control_period_s
+        self._stats[:] = 0
+        status = self.system.module.advance(
+            self._p, t0, t1, t1, 1, solver.rtol, self._atol, solver.max_step_s, int(solver.max_steps), self._row,
+            self._stats, self._work, self._mode, self._mem, self._g,
+        )
+        if status != S.STATUS_OK:
+            raise SimulationError(f"step at t = {t0:.6g} s failed at the solver: {S.STATUS_MESSAGES[int(status)]}.")
+        self.time_s, self._steps = t1, self._steps + 1
+
+    @property
+    def row(self) -> np.ndarray:
+        """The signals at the end of the last period, in the order of ``system.signal_names``."""
+        return self._row[0]
+
+    @property
+    def signals(self) -> dict[str, float]:
+        """The signals at the end of the last period, by name."""
+        return dict(zip(self.system.signal_names, (float(v) for v in self._row[0])))
+
+    @property
+    def state(self) -> dict[str, float]:
+        """The continuous states, by name."""
+        return dict(zip(self.system.state_names, (float(v) for v in self._work[0])))

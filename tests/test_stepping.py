@@ -1,0 +1,142 @@
+"""The stepping API and the Gymnasium environments (``edmsim.stepping``, ``edmsim.envs``):
+a PID written in Python on the Stepper reproduces edmsim's own sampled PID, resets are
+exact, the environment passes Gymnasium's checker, a PID agent machines to the target
+depth with the return the physics gives, and the vectorised copies equal single ones."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import edmsim
+from edmsim import ParameterError, SystemParams
+from edmsim.components.gap_sensor import reference_voltage_v
+from edmsim.envs import EDMGapEnv, EDMGapVectorEnv
+from edmsim.stepping import Stepper
+
+PERIOD_S = 2e-4
+
+
+class _SampledPID:
+    """The discrete law of ``components.controllers.pid.sample``, written again here."""
+
+    def __init__(self, params: SystemParams) -> None:
+        self.c, self.limit = params.controller, params.saturation.voltage_limit_v
+        self.integral, self.derivative, self.previous = 0.0, 0.0, None
+
+    def __call__(self, e: float) -> float:
+        c = self.c
+        if self.previous is None:
+            self.previous = e
+        tf = c.derivative_filter_time_s
+        self.derivative = (tf * self.derivative + c.kd_v_s_per_m * (e - self.previous)) / (tf + PERIOD_S)
+        u = c.kp_v_per_m * e + self.integral + self.derivative
+        held = min(max(u, -self.limit), self.limit)
+        if held == u or e * u < 0.0:
+            self.integral += PERIOD_S * c.ki_v_per_m_s * e
+        self.previous = e
+        return held
+
+
+def _error(signals: dict[str, float], params: SystemParams, experiment: str) -> float:
+    if experiment == "servo":
+        return signals["electrode_position_m"] - params.experiment.servo_target_position_m
+    return params.process.control_gain_m_per_v * (signals["measured_gap_voltage_v"] - reference_voltage_v(params))
+
+
+@pytest.mark.parametrize("experiment", ["servo", "edm"])
+def test_a_python_pid_on_the_stepper_reproduces_the_sampled_pid_of_simulate(preset: SystemParams, experiment: str) -> None:
+    params = preset.with_values({"controller.sample_period_s": PERIOD_S, "solver.output_interval_s": PERIOD_S,
+                                 "experiment.servo_duration_s": 0.1, "experiment.edm_duration_s": 0.1})
+    reference = edmsim.simulate(params, experiment)
+    stepper, pid = Stepper(params, experiment, control_period_s=PERIOD_S), _SampledPID(params)
+    signals = stepper.reset()
+    z = [signals["electrode_position_m"]]
+    for _ in range(len(reference.time_s) - 1):
+        signals = stepper.step(pid(_error(signals, params, experiment)))
+        z.append(signals["electrode_position_m"])
+    travel = params.experiment.initial_electrode_position_m
+    assert np.max(np.abs(np.array(z) - reference["electrode_position_m"])) <= 1e-6 * travel
+    assert stepper.time_s == pytest.approx(0.1, rel=1e-12)
+
+
+def test_reset_restarts_the_same_run_exactly(preset: SystemParams) -> None:
+    stepper = Stepper(preset, "edm")
+    first = [stepper.step(3.0)["gap_m"] for _ in range(50)]
+    stepper.reset()
+    assert [stepper.step(3.0)["gap_m"] for _ in range(50)] == first
+
+
+def test_stepper_refuses_a_bad_command_and_a_bad_experiment(preset: SystemParams) -> None:
+    stepper = Stepper(preset, "servo")
+    with pytest.raises(ParameterError, match="command_v = nan is not allowed"):
+        stepper.step(float("nan"))
+    with pytest.raises(ParameterError, match="experiment = 'open-loop' is not allowed for stepping"):
+        Stepper(preset, "open-loop")
+    with pytest.raises(ParameterError, match="control_period_s = 0 is not allowed"):
+        Stepper(preset, control_period_s=0)
+
+
+def test_the_environment_passes_gymnasiums_checker() -> None:
+    check_env(EDMGapEnv(), skip_render_check=True)
+
+
+def _pid_episode(env: EDMGapEnv, seed: int) -> tuple[float, dict, bool, int]:
+    params = env.base.with_values({"controller.sample_period_s": env.stepper.control_period_s})
+    pid, obs = _SampledPID(params), env.reset(seed=seed)[0]
+    vref, kc = reference_voltage_v(params), params.process.control_gain_m_per_v
+    total, steps = 0.0, 0
+    while True:
+        action = np.array([pid(kc * (float(obs[0]) - vref)) / env.voltage_limit_v], dtype=np.float32)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total, steps = total + reward, steps + 1
+        assert env.observation_space.contains(obs)
+        if terminated or truncated:
+            return total, info, terminated, steps
+
+
+def test_a_pid_agent_machines_to_the_target_depth_and_earns_the_depth_in_um() -> None:
+    """No short circuit on the way, so the return is the machined depth in µm: the target,
+    overshot by at most the last step's removal."""
+    env = EDMGapEnv(target_depth_m=0.5e-6, time_limit_s=1.0)
+    total, info, terminated, steps = _pid_episode(env, seed=0)
+    assert terminated and not info["short_circuit"]
+    assert total == pytest.approx(info["depth_m"] * 1e6, rel=1e-9)
+    assert 0.5 <= total <= 0.5 * 1.01
+    assert _pid_episode(env, seed=5)[0] == total  # no randomisation: the seed changes nothing
+
+
+def test_randomised_plants_follow_the_seed() -> None:
+    env = EDMGapEnv(randomize={"friction.coulomb_torque_nm": 0.5})
+    coulomb = []
+    for seed in (1, 2, 1):
+        env.reset(seed=seed)
+        coulomb.append(env.stepper.params.friction.coulomb_torque_nm)
+    assert coulomb[0] == coulomb[2] != coulomb[1]
+    base = env.base.friction.coulomb_torque_nm
+    assert all(0.5 * base <= c <= 1.5 * base for c in coulomb)
+    with pytest.raises(ParameterError, match="randomize\\['controller.kp_v_per_m'\\] is not allowed"):
+        EDMGapEnv(randomize={"controller.kp_v_per_m": 0.1})
+
+
+def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_step() -> None:
+    vector = EDMGapVectorEnv(3, target_depth_m=1e-9, time_limit_s=0.01)
+    singles = [EDMGapEnv(target_depth_m=1e-9, time_limit_s=0.01) for _ in range(3)]
+    obs, _ = vector.reset(seed=0)
+    assert np.array_equal(obs, np.stack([e.reset(seed=k)[0] for k, e in enumerate(singles)]))
+    actions = np.array([[0.3], [0.5], [1.0]], dtype=np.float32)
+    ended = np.zeros(3, bool)
+    for _ in range(60):
+        obs, rewards, terminated, truncated, _ = vector.step(actions)
+        for k, env in enumerate(singles):
+            if ended[k]:  # the vector copy reset itself on this step: reset obs, reward 0
+                expected_obs, expected_reward = env.reset(seed=k)[0], 0.0
+                done = False
+            else:
+                expected_obs, expected_reward, term, trunc, _ = env.step(actions[k])
+                done = term or trunc
+                assert (terminated[k], truncated[k]) == (term, trunc)
+            assert np.array_equal(obs[k], expected_obs) and rewards[k] == expected_reward
+            ended[k] = done
+    assert vector.observation_space.shape == (3, 3) and vector.action_space.shape == (3, 1)
