@@ -9,6 +9,7 @@ True
 from __future__ import annotations
 
 from . import batch
+from .analysis.linearize import linearize, predict_limit_cycles, to_nlsys
 from .comparison import Comparison, compare
 from .components.controllers.pid import PIDParams
 from .config import load_config, parse_config, to_toml
@@ -55,6 +56,9 @@ __all__ = [
     "batch",
     "compare",
     "get_preset",
+    "linearize",
+    "predict_limit_cycles",
+    "to_nlsys",
     "lee2016",
     "load_config",
     "parse_config",

@@ -1,1 +1,2 @@
-"""Analysis on top of simulation: controller tuning (``tune``)."""
+"""Analysis on top of simulation: controller tuning (``tune``), the controller comparison
+(``compare``) and python-control interop (``linearize``)."""
