@@ -115,4 +115,4 @@ def test_unreachable_scheduler_is_one_sentence(spec: Path, tmp_path: Path) -> No
         with pytest.raises(
             ParameterError, match=r"scheduler = 'tcp://127.0.0.1:9': cannot connect to a Dask scheduler"
         ):
-            run_sweep(spec, tmp_path / "nowhere", scheduler="tcp://127.0.0.1:9", progress=False)
+            run_sweep(spec, tmp_path / "nowhere", scheduler="tcp://127.0.0.1:9", progress=False, connect_timeout=1.0)

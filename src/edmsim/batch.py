@@ -28,6 +28,13 @@ def simulate_batch(
 ) -> pd.DataFrame:
     """Run every variant; one row per variant, in order: metrics, solver statistics and
     ``status`` ("success" or the solver's message). All variants share one solver setting."""
+    if isinstance(variants, (SystemParams, str, bytes, dict)) or not isinstance(variants, Sequence):
+        raise ParameterError(f"variants = {variants!r:.80} has the wrong type: expected a list of SystemParams.")
+    for i, v in enumerate(variants):
+        if not isinstance(v, SystemParams):
+            raise ParameterError(f"variants[{i}] = {v!r:.80} has the wrong type: expected a SystemParams.")
+    if not isinstance(experiment, str):
+        raise ParameterError(f"experiment = {experiment!r} has the wrong type: expected a name such as 'servo'.")
     spec = experiment_spec(experiment)
     runs = [v.model(model) for v in variants]
     if not runs:
@@ -69,5 +76,10 @@ def simulate_batch(
     table["limit_cycle"] = pd.array(np.where(status == S.STATUS_OK, metrics[:, -1] > 0.5, None), dtype="boolean")
     for k, name in enumerate(STATS_COLUMNS):
         table[name] = stats[:, k]
-    table["status"] = [S.STATUS_MESSAGES[int(s)] for s in status]
+    messages = [S.STATUS_MESSAGES[int(s)] for s in status]
+    names = list(metric_names(spec.tracked_unit, spec.velocity_unit))
+    for i in np.flatnonzero((status == S.STATUS_OK) & np.isinf(metrics[:, :-1]).any(axis=1)):
+        bad = [f"{names[k]} = {metrics[i, k]:g}" for k in np.flatnonzero(np.isinf(metrics[i, :-1]))]
+        messages[i] = f"non-finite result: {', '.join(bad)} (a run must end with finite metrics; check the parameters)"
+    table["status"] = messages
     return table

@@ -7,6 +7,7 @@ sentence on stderr, ``Error: ...``, and a non-zero exit status, never a tracebac
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,11 +19,11 @@ import numpy as np
 from .config import load_config, to_toml
 from .experiments import EXPERIMENTS, Model
 from .experiments import simulate as run_experiment
-from .params import ParameterError, SystemParams
+from .params import ParameterError, SolverParams, SystemParams
 from .plotting import plot_signal, save_figure
 from .presets import PRESETS, get_preset
 from .report import MODELS, build_report, findings, format_metric
-from .result import SimulationError, SimulationResult, write_atomic, write_json
+from .result import SimulationError, SimulationResult, remove_stale_temp_files, write_atomic, write_json
 from .units import display
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -191,17 +192,57 @@ def params(preset: str, out: Path | None) -> None:
         click.echo(f"Wrote {out}.")
 
 
+def _clean(out: Path) -> None:
+    """Remove edmsim's own temporary files that a killed run left in ``out`` (and its traces)."""
+    for folder in (out, out / "traces"):
+        remove_stale_temp_files(folder)
+
+
+def _run(system: SystemParams, experiment: str, model: Model, solver: SolverParams | None = None) -> SimulationResult:
+    """One run; a run whose metrics are not finite is a failure, never a result."""
+    result = run_experiment(system, experiment, model, solver=solver)
+    bad = [f"{k} = {v}" for k, v in result.metrics.items() if isinstance(v, float) and math.isinf(v)]
+    if bad:
+        raise SimulationError(
+            f"{experiment} ({model}) ended with a non-finite result ({', '.join(bad)}): check the parameters."
+        )
+    return result
+
+
 @main.command()
 @_source_options
 @click.option("--experiment", type=click.Choice(list(EXPERIMENTS)), default="edm", show_default=True, help="Experiment.")
 @click.option("--model", type=click.Choice(MODELS), default="nonlinear", show_default=True, help="Servo model.")
 @_out_option
-def simulate(config: Path | None, preset: str | None, experiment: str, model: Model, out: Path) -> None:
+@click.option(
+    "--output-interval", type=float, metavar="SECONDS",
+    help="Trace row spacing (solver.output_interval_s); the duration must be a whole multiple of it.",
+)
+@click.option(
+    "--trace-format", type=click.Choice(["csv", "parquet"]), default="csv", show_default=True,
+    help="File format of the trace.",
+)
+@click.option("--no-trace", is_flag=True, help="Write no trace file (metrics.json and the PNG only).")
+def simulate(
+    config: Path | None, preset: str | None, experiment: str, model: Model, out: Path,
+    output_interval: float | None, trace_format: str, no_trace: bool,
+) -> None:
     """Run one experiment on one model: trace CSV, metrics.json (merged) and a PNG in --out."""
     system, _ = _load(config, preset)
-    result = run_experiment(system, experiment, model)
+    solver = None
+    if output_interval is not None:
+        try:
+            solver = system.solver.replace(output_interval_s=output_interval)
+            system.with_solver(solver)
+        except ParameterError as err:
+            raise click.UsageError(f"--output-interval {output_interval!r}: {err}") from None
+    _clean(out)
+    result = _run(system, experiment, model, solver)
     stem = f"{experiment}_{model}"
-    trace = result.to_csv(out / "traces" / f"{stem}.csv")
+    trace = None
+    if not no_trace:
+        path = out / "traces" / f"{stem}.{trace_format}"
+        trace = result.to_parquet(path) if trace_format == "parquet" else result.to_csv(path)
     metrics_path = out / "metrics.json"
     doc = _read_metrics(metrics_path)
     by_model = doc.get(experiment)
@@ -209,7 +250,7 @@ def simulate(config: Path | None, preset: str | None, experiment: str, model: Mo
     write_json(metrics_path, doc)
     figure = save_figure(result.plot(), out / f"{stem}.png")
     click.echo(_summary(result))
-    click.echo(f"Wrote {trace}, {metrics_path} and {figure}.")
+    click.echo(f"Wrote {trace}, {metrics_path} and {figure}." if trace else f"Wrote {metrics_path} and {figure} (no trace).")
 
 
 @main.command()
@@ -218,12 +259,13 @@ def simulate(config: Path | None, preset: str | None, experiment: str, model: Mo
 def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
     """Run every experiment on both models: the paper's figures, traces, metrics.json and report.md."""
     system, source = _load(config, preset)
+    _clean(out)
     results: dict[str, dict[str, SimulationResult]] = {}
     for experiment in EXPERIMENTS:
         results[experiment] = {}
         for model in MODELS:
             click.echo(f"Running {experiment} ({model}) ...")
-            result = run_experiment(system, experiment, model)
+            result = _run(system, experiment, model)
             result.to_csv(out / "traces" / f"{experiment}_{model}.csv")
             results[experiment][model] = result
     captions = {}
@@ -244,10 +286,15 @@ def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
     help="Output directory; a sweep already there with the same spec resumes.",
 )
 @click.option("--scheduler", metavar="tcp://HOST:PORT", help="Run the chunks on this Dask scheduler  [default: here].")
+@click.option(
+    "--connect-timeout", type=click.FloatRange(min=0, max=3600, min_open=True), default=10.0, show_default=True,
+    metavar="SECONDS", help="With --scheduler: the longest wait to connect, and for a first worker.",
+)
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr  [default: on].")
-def sweep(spec: Path, out: Path, scheduler: str | None, progress: bool) -> None:
+def sweep(spec: Path, out: Path, scheduler: str | None, connect_timeout: float, progress: bool) -> None:
     """Run a parameter sweep from a TOML spec: chunked, resumable, local or on Dask."""
-    from .sweep import run_sweep
+    from .sweep import figure_path, run_sweep
 
-    run_sweep(spec, out, scheduler=scheduler, progress=progress)
-    click.echo(f"Wrote metrics.parquet, metrics.nc and the figure to {out}.")
+    run_sweep(spec, out, scheduler=scheduler, progress=progress, connect_timeout=connect_timeout)
+    figure = figure_path(out)
+    click.echo(f"Wrote metrics.parquet, metrics.nc{f' and {figure.name}' if figure else ''} to {out}.")

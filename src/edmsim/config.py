@@ -9,6 +9,8 @@ out-of-range values are refused with one sentence naming the field.
 from __future__ import annotations
 
 import dataclasses
+import os
+import stat
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -19,6 +21,9 @@ from .params import BLOCKS, ParameterError, SystemParams
 from .presets import get_preset
 
 __all__ = ["load_config", "parse_config", "read_toml", "to_toml"]
+
+MAX_TOML_BYTES = 16 * 2**20
+"""The largest parameter or sweep file read (16 MiB); a longer one is refused, not read."""
 
 _HEADER = "# edmsim parameter set: SI units, the unit is in each name. Edit and run with\n# edmsim simulate --config FILE.toml --experiment edm --model nonlinear --out DIR\n"
 
@@ -69,9 +74,28 @@ def parse_config(doc: dict[str, Any], source: str = "config") -> SystemParams:
 def read_toml(path: Path) -> tuple[str, dict[str, Any]]:
     """The text and parsed document of a TOML file; every error is one sentence."""
     try:
-        text = path.read_text(encoding="utf-8")
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # a FIFO must not block the open
     except OSError as err:
         raise ParameterError(f"{path}: cannot read the file ({err.strerror}).") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        if stat.S_ISDIR(mode):
+            raise ParameterError(f"{path}: cannot read the file (Is a directory).")
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a device or other special file"
+        raise ParameterError(f"{path}: cannot read it as a TOML file: it is {kind}, not a regular file.")
+    with os.fdopen(fd, "rb") as file:
+        size = os.fstat(file.fileno()).st_size
+        if size > MAX_TOML_BYTES:
+            raise ParameterError(
+                f"{path}: the file has {size} bytes, which is not allowed: a TOML file may have at most {MAX_TOML_BYTES} bytes."
+            )
+        try:
+            data = file.read(MAX_TOML_BYTES + 1)
+        except OSError as err:
+            raise ParameterError(f"{path}: cannot read the file ({err.strerror}).") from None
+    try:
+        text = data.decode("utf-8").removeprefix("\ufeff")  # a UTF-8 byte order mark is accepted
     except UnicodeDecodeError as err:
         raise ParameterError(f"{path}: not valid TOML (TOML files are UTF-8; byte {err.start} is not).") from None
     try:

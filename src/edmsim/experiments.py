@@ -162,6 +162,12 @@ def simulate(
     the EDM process equations are the same in both. ``solver`` overrides ``params.solver``.
     Raises :class:`SimulationError` if the integration fails (never returns NaN traces).
     """
+    if not isinstance(params, SystemParams):
+        raise ParameterError(f"params = {params!r} has the wrong type: expected a SystemParams, e.g. edmsim.lee2016().")
+    if not isinstance(experiment, str):
+        raise ParameterError(f"experiment = {experiment!r} has the wrong type: expected a name such as 'edm'.")
+    if solver is not None:
+        params.with_solver(solver)  # the same checks as a [solver] block in the parameters
     spec = experiment_spec(experiment)
     run_params = params.model(model)
     solver = solver or run_params.solver

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
@@ -275,6 +276,20 @@ class ProcessParams(_Block):
             self.reference_ignition_delay_s, self.open_circuit_voltage_v, self.arc_voltage_v,
             self.pulse_on_time_s, self.pulse_off_time_s,
         )
+        try:  # eq. (6) inverted at t_d,ref, in logarithms so that no power overflows
+            log_gap = (
+                math.log(self.reference_ignition_delay_s) - math.log(self.breakdown_coefficient)
+            ) / self.breakdown_exponent
+            gap = math.exp(log_gap)
+        except OverflowError:
+            gap = math.inf
+        if not (math.isfinite(gap) and gap > 0.0):
+            raise ParameterError(
+                f"process.breakdown_coefficient = {self.breakdown_coefficient!r} and process.breakdown_exponent = "
+                f"{self.breakdown_exponent!r} are not allowed with process.reference_ignition_delay_s = "
+                f"{self.reference_ignition_delay_s!r}: the reference gap (t_d,ref / coefficient) ** (1 / exponent) "
+                f"must be a finite number > 0, and it is {gap!r} m."
+            )
         if self.short_circuit_voltage_v >= reference_v:
             raise ParameterError(
                 f"process.short_circuit_voltage_v = {self.short_circuit_voltage_v!r} is not allowed: it must be "
@@ -364,6 +379,15 @@ class SystemParams:
                 f"it must be < experiment.initial_electrode_position_m ({self.experiment.initial_electrode_position_m!r})."
             )
 
+    def with_solver(self, solver: Any) -> SystemParams:
+        """A copy with the ``[solver]`` block ``solver``, checked like any other (it must be a
+        :class:`SolverParams` that fits the experiment durations)."""
+        if not isinstance(solver, SolverParams):
+            raise ParameterError(
+                f"solver = {solver!r} has the wrong type: expected a SolverParams, e.g. params.solver.replace(...)."
+            )
+        return dataclasses.replace(self, solver=solver)
+
     def linear(self) -> SystemParams:
         """The linear model: every servo nonlinearity off (friction, dead zone, saturation, backlash)."""
         changes = {name: getattr(self, name).replace(enabled=False) for name in _NONLINEAR_BLOCKS}
@@ -397,8 +421,18 @@ class SystemParams:
 
     def with_values(self, values: dict[str, Any]) -> SystemParams:
         """A copy with dotted-path values changed, e.g. ``{"controller.kp_v_per_m": 3e5}``."""
+        if not isinstance(values, Mapping):
+            raise ParameterError(
+                f"values = {values!r} has the wrong type: expected a dict of 'section.field' paths to values, "
+                "e.g. {'controller.kp_v_per_m': 3e5}."
+            )
         sections: dict[str, dict[str, Any]] = {}
         for path, value in values.items():
+            if not isinstance(path, str):
+                raise ParameterError(
+                    f"parameter path {path!r} has the wrong type: expected a string 'section.field', "
+                    "e.g. 'controller.kp_v_per_m'."
+                )
             section, _, key = path.partition(".")
             sections.setdefault(section, {})[key] = value
         for section, kv in sections.items():

@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+import numpy as np
 
 from .experiments import Model
 from .result import SimulationResult
@@ -68,7 +69,7 @@ class Finding:
     """One finding of the paper, the verdict on it, and the measured numbers behind it."""
 
     claim: str
-    verdict: str  # "reproduced", "partly" or "not reproduced"
+    verdict: str  # "reproduced", "partly", "not reproduced" or "not judged" (a run did not move)
     evidence: str
 
 
@@ -196,9 +197,46 @@ def _edm(results: Results) -> list[Finding]:
     return [slow, overshoot, error, conclusion]
 
 
+MOVED = 0.01
+"""A run "moved" if its tracked signal went at least this fraction of the way from the
+start to the reference; a finding needs both runs of its experiment to have moved."""
+
+
+def _still(results: Results, experiment: str) -> list[str]:
+    """The models whose run of ``experiment`` did not move (see :data:`MOVED`)."""
+    still = []
+    for model in MODELS:
+        res = results[experiment][model]
+        spec = res.experiment
+        start, reference = spec.initial(res.params), spec.reference(res.params)
+        travel = np.max(np.abs(np.asarray(res[spec.tracked]) - start), initial=0.0)
+        if not travel >= MOVED * abs(reference - start):
+            still.append(model)
+    return still
+
+
+def _needs_motion(results: Results, experiment: str, found: list[Finding]) -> list[Finding]:
+    """``found`` unchanged if both runs of ``experiment`` moved; else each finding is "not
+    judged": a verdict needs a run in which the compared thing happened."""
+    still = _still(results, experiment)
+    if not still:
+        return found
+    spec = results[experiment][still[0]].experiment
+    why = (
+        f"the {' and the '.join(still)} run did not move (its {display(spec.tracked).label} stayed within "
+        f"{100 * MOVED:g} % of the way to the reference), so there is nothing to compare; "
+    )
+    return [Finding(f.claim, "not judged", why + f.evidence) for f in found]
+
+
 def findings(results: Results) -> list[Finding]:
-    """Each finding of the paper's section 3 (MODEL.md), judged from the measured metrics."""
-    return _open_loop(results) + _servo(results) + _edm(results)
+    """Each finding of the paper's section 3 (MODEL.md), judged from the measured metrics;
+    "not judged" where a run did not move at all."""
+    return (
+        _needs_motion(results, "open-loop", _open_loop(results))
+        + _needs_motion(results, "servo", _servo(results))
+        + _needs_motion(results, "edm", _edm(results))
+    )
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
@@ -264,7 +302,9 @@ def _findings_section(results: Results) -> list[str]:
         "",
         *_table(["paper's finding", "verdict", "measured"], [[f.claim, f"**{f.verdict}**", f.evidence] for f in found]),
     ]
-    counts = {v: sum(f.verdict == v for f in found) for v in ("reproduced", "partly", "not reproduced")}
+    counts = {v: sum(f.verdict == v for f in found) for v in ("reproduced", "partly", "not reproduced", "not judged")}
+    if not counts["not judged"]:
+        del counts["not judged"]
     lines += ["", f"Of {len(found)} findings: " + ", ".join(f"{n} {v}" for v, n in counts.items()) + "."]
     flagged = [r for by in results.values() for r in by.values() if "limit_cycle" in r.metrics]
     if flagged:

@@ -3,9 +3,12 @@ statistics, metrics, ``to_pandas()``, ``to_csv()`` and ``plot()``."""
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
+import re
+import stat
 import tempfile
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -23,7 +26,15 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from .experiments import Experiment
 
-__all__ = ["SimulationResult", "SimulationError", "write_atomic", "write_json"]
+__all__ = [
+    "OutputPathError",
+    "SimulationError",
+    "SimulationResult",
+    "output_target",
+    "remove_stale_temp_files",
+    "write_atomic",
+    "write_json",
+]
 
 
 class SimulationError(RuntimeError):
@@ -34,16 +45,97 @@ _UMASK = os.umask(0o022)
 os.umask(_UMASK)
 
 
+TEMP_SUFFIX = ".tmp"
+"""edmsim's temporary files are named ``.NAME.edmsim-PID-XXXXXXXX.tmp`` (see :func:`write_atomic`)."""
+_TEMP_PATTERN = re.compile(r"^\..+\.edmsim-(\d+)-[A-Za-z0-9_]{8}\.tmp$")
+
+
+class OutputPathError(OSError):
+    """An output path that edmsim will not write: it exists and is not a regular file."""
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return pid > 0  # exists but belongs to someone else (or is no pid at all)
+    return True
+
+
+def is_own_temp_file(path: Path) -> bool:
+    """Whether ``path``'s name follows edmsim's temporary-file pattern."""
+    return _TEMP_PATTERN.match(Path(path).name) is not None
+
+
+def remove_stale_temp_files(folder: Path, name: str | None = None) -> list[Path]:
+    """Remove edmsim's own temporary files in ``folder`` (only those of target ``name`` if
+    given) whose writing process is gone, i.e. left by a killed run; files of another
+    naming pattern, and those of a process still running, are kept. Returns the removed."""
+    removed = []
+    try:
+        entries = list(Path(folder).iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        match = _TEMP_PATTERN.match(entry.name)
+        if match is None or (name is not None and not entry.name.startswith(f".{name}.edmsim-")):
+            continue
+        if _pid_alive(int(match.group(1))) or not entry.is_file() or entry.is_symlink():
+            continue
+        try:
+            entry.unlink()
+            removed.append(entry)
+        except OSError:
+            pass
+    return removed
+
+
+def output_target(path: str | Path) -> Path:
+    """Where writing ``path`` lands: a symbolic link is followed to its target. Anything
+    that exists there and is not a regular file (a folder, a device, a FIFO, a socket) is
+    refused with one sentence, so that an output never replaces it."""
+    path = Path(path)
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        return target
+    except OSError:
+        return target  # let the write itself say what is wrong
+    if not stat.S_ISREG(mode):
+        kind = "a folder" if stat.S_ISDIR(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else (
+            "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file"
+        )
+        shown = str(path) if target == path else f"{path} (a link to {target})"
+        raise OutputPathError(
+            errno.EEXIST,
+            f"it is {kind}, and edmsim only replaces regular files; give the path of a file",
+            shown,
+        )
+    return target
+
+
 def write_atomic(path: Path, write: Any) -> None:
     """Write a file through a temporary file in the same folder, then rename it into place,
-    so that an interrupted run never leaves a half-written result. ``write(tmp_path)``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    so that an interrupted run never leaves a half-written result. ``write(tmp_path)``.
+
+    A symbolic link is written through (its target is replaced, the link stays); a path
+    that exists and is not a regular file is refused (:class:`OutputPathError`). The
+    temporary file is ``.NAME.edmsim-PID-XXXXXXXX.tmp``; those of the same name left by a
+    killed process are removed first."""
+    target = output_target(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temp_files(target.parent, target.name)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.edmsim-{os.getpid()}-", suffix=TEMP_SUFFIX)
     os.close(fd)
     try:
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual mode of a new file
         write(Path(tmp))
-        os.replace(tmp, path)
+        os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -114,6 +206,13 @@ class SimulationResult:
         path = Path(path)
         frame = self.to_pandas().reset_index()[list(self.experiment.csv_columns)]
         write_atomic(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))
+        return path
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write the experiment's trace columns (as :meth:`to_csv`) as Parquet, atomically."""
+        path = Path(path)
+        frame = self.to_pandas().reset_index()[list(self.experiment.csv_columns)]
+        write_atomic(path, lambda tmp: frame.to_parquet(tmp, index=False))
         return path
 
     def plot(self, ax: Axes | None = None, **kwargs: Any) -> Axes:

@@ -26,8 +26,12 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
+import re
 import sys
+import threading
 from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from pathlib import Path
@@ -42,7 +46,7 @@ from .experiments import EXPERIMENTS, Model
 from .metrics import metric_names
 from .params import ParameterError, SystemParams, block_fields
 from .presets import get_preset
-from .result import SimulationError, write_atomic, write_json
+from .result import SimulationError, remove_stale_temp_files, write_atomic, write_json
 
 __all__ = [
     "GridAxis",
@@ -50,6 +54,7 @@ __all__ = [
     "SweepSpec",
     "Uniform",
     "chunk_path",
+    "figure_path",
     "load_sweep_spec",
     "parse_sweep_spec",
     "run_chunk",
@@ -72,6 +77,10 @@ def _number(name: str, value: Any) -> float:
 
 MAX_VARIANTS = 10**9
 """The largest sweep: variant indices, chunk files and the NetCDF stay manageable."""
+MAX_CHUNK_SIZE = 100_000
+"""The most variants in one chunk: a chunk's parameter sets are all in memory at once."""
+MAX_LHS_CELLS = 5 * 10**7
+"""The largest Latin hypercube, samples x parameters (it is held in memory, 8 bytes a cell)."""
 
 
 def _integer(name: str, value: Any, minimum: int) -> int:
@@ -258,6 +267,17 @@ class SweepSpec:
                 )
             _integer("sweep.seed", self.seed, 0)
         _integer("sweep.chunk_size", self.chunk_size, 1)
+        if self.chunk_size > MAX_CHUNK_SIZE:
+            raise ParameterError(
+                f"sweep.chunk_size = {self.chunk_size!r} is not allowed: it must be an integer from 1 to "
+                f"{MAX_CHUNK_SIZE} (a chunk is built in memory)."
+            )
+        if self.method == "lhs" and self.samples * len(self.parameters) > MAX_LHS_CELLS:  # type: ignore[operator]
+            raise ParameterError(
+                f"sweep.samples = {self.samples!r} is not allowed with method = 'lhs' and {len(self.parameters)} "
+                f"parameters: samples x parameters must be at most {MAX_LHS_CELLS:.0e}, as the Latin hypercube is "
+                "held in memory (use method = 'random' for more)."
+            )
         if self.n_variants > MAX_VARIANTS:
             raise ParameterError(
                 f"the sweep has {self.n_variants} variants, which is not allowed: at most {MAX_VARIANTS:.0e} "
@@ -393,6 +413,23 @@ def _scale(path: str, entry: dict[str, Any]) -> bool:
     return scale == "log"
 
 
+def _check_grid_size(parameters: dict[str, Any]) -> None:
+    """Refuse a grid with more than :data:`MAX_VARIANTS` variants before any axis is built."""
+    sizes = []
+    for entry in parameters.values():
+        if isinstance(entry, dict):
+            num = entry.get("num", entry.get("values"))
+            num = len(num) if isinstance(num, list) else num
+            if isinstance(num, int) and not isinstance(num, bool) and num >= 1:
+                sizes.append(num)
+    total = math.prod(sizes)
+    if total > MAX_VARIANTS:
+        raise ParameterError(
+            f"the sweep has {total} variants, which is not allowed: at most {MAX_VARIANTS:.0e} "
+            "(split it into several sweeps)."
+        )
+
+
 def _parse_parameter(path: str, entry: Any, method: str) -> Parameter:
     """One ``[parameters]`` entry as a :class:`GridAxis`, :class:`Uniform` or :class:`Normal`."""
     if not isinstance(entry, dict):
@@ -418,6 +455,10 @@ def _parse_parameter(path: str, entry: Any, method: str) -> Parameter:
             _number(f"parameters.{path}.stop", entry["stop"]),
         )
         num = _integer(f"parameters.{path}.num", entry["num"], 1)
+        if num > MAX_VARIANTS:
+            raise ParameterError(
+                f"parameters.{path}.num = {num!r} is not allowed: a sweep has at most {MAX_VARIANTS:.0e} variants."
+            )
         if log and (start <= 0 or stop <= 0):
             raise ParameterError(
                 f"parameters.{path}: start = {start!r}, stop = {stop!r} are not allowed with scale = 'log': "
@@ -480,10 +521,12 @@ def parse_sweep_spec(doc: dict[str, Any], source: str = "sweep spec", root: Path
             if isinstance(overrides, dict) and path in overrides:
                 raise ParameterError(f"{path} is both fixed in [base] and swept in [parameters]: keep one.")
         method = sweep.get("method", "grid")
-        if method not in METHODS:
+        if not isinstance(method, str) or method not in METHODS:
             raise ParameterError(
                 f"sweep.method = {method!r} is unknown: choose one of {', '.join(map(repr, METHODS))}."
             )
+        if method == "grid":
+            _check_grid_size(parameters)
         return SweepSpec(
             experiment=sweep.get("experiment", "servo"),
             model=sweep.get("model", "nonlinear"),
@@ -568,16 +611,96 @@ def _run_local(spec: SweepSpec, todo: Sequence[int]) -> Iterator[tuple[int, pd.D
         yield index, run_chunk(spec, index)
 
 
-def _run_on_cluster(spec: SweepSpec, todo: Sequence[int], scheduler: str) -> Iterator[tuple[int, pd.DataFrame]]:
+def _check_address(scheduler: Any) -> str:
+    """A scheduler address ``tcp://HOST:PORT`` (or another Dask protocol), checked before
+    any connection is tried, so that a malformed one fails at once."""
+    if not isinstance(scheduler, str):
+        raise ParameterError(f"scheduler = {scheduler!r} has the wrong type: expected an address such as 'tcp://127.0.0.1:8786'.")
+    try:
+        from distributed.comm import parse_address, parse_host_port
+
+        protocol, location = parse_address(scheduler, strict=False)
+        if protocol in ("tcp", "tls", "ucx", "ws", "wss"):
+            host, port = parse_host_port(location)
+            if not host or not 0 < int(port) < 65536:
+                raise ValueError("no host or no port in 1-65535")
+    except (ValueError, TypeError) as err:
+        raise ParameterError(
+            f"scheduler = {scheduler!r} is not a Dask scheduler address ({err}): give one such as 'tcp://127.0.0.1:8786'."
+        ) from None
+    return scheduler
+
+
+def _probe_scheduler(scheduler: str, timeout: float) -> None:
+    """Connect to ``scheduler`` and ask who it is, every step bounded by ``timeout`` seconds
+    (Dask's own client start has no bound on a listener that accepts and never answers)."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def identity() -> Any:
+        comm = await asyncio.wait_for(connect(scheduler, timeout=timeout), timeout)
+        try:
+            await asyncio.wait_for(comm.write({"op": "identity", "reply": True}), timeout)
+            return await asyncio.wait_for(comm.read(), timeout)
+        finally:
+            comm.abort()
+
+    outcome: list[Any] = []
+
+    def run() -> None:  # a thread of its own: the caller may already run an event loop
+        try:
+            outcome.append(asyncio.run(identity()))
+        except BaseException as err:  # noqa: BLE001 - reported below
+            outcome.append(err)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(3 * timeout + 5)
+    reply = outcome[0] if outcome else TimeoutError("no answer")
+    if isinstance(reply, BaseException):
+        reason = str(reply).splitlines()[0] if str(reply) else type(reply).__name__
+        if isinstance(reply, (asyncio.TimeoutError, TimeoutError)):
+            reason = f"no answer within {timeout:g} s"
+        raise ParameterError(
+            f"scheduler = {scheduler!r}: cannot connect to a Dask scheduler there within {timeout:g} s "
+            f"({reason[:200]}); check the address and that the scheduler runs, or raise --connect-timeout."
+        )
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise ParameterError(
+            f"scheduler = {scheduler!r}: what answers there is not a Dask scheduler; check the address."
+        )
+
+
+def _run_on_cluster(
+    spec: SweepSpec, todo: Sequence[int], scheduler: str, connect_timeout: float = 10.0
+) -> Iterator[tuple[int, pd.DataFrame]]:
     """One Dask task per chunk; results come back here as they finish. A task lost with
-    its worker is run again by the scheduler, and only its first result arrives."""
+    its worker is run again by the scheduler, and only its first result arrives.
+    Connecting (including the handshake) and waiting for a first worker each take at most
+    ``connect_timeout`` seconds."""
+    import dask
     from distributed import Client, KilledWorker, as_completed
 
-    try:  # the connect timeout is Dask's distributed.comm.timeouts.connect
-        client = Client(scheduler, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as err:
-        raise ParameterError(f"scheduler = {scheduler!r}: cannot connect to a Dask scheduler there ({err}).") from None
-    with client:
+    _probe_scheduler(scheduler, connect_timeout)
+    client = None
+    try:
+        with dask.config.set({"distributed.comm.timeouts.connect": f"{connect_timeout}s"}):
+            client = Client(scheduler, set_as_default=False, timeout=connect_timeout)
+    except Exception as err:  # OSError, TimeoutError, or a protocol error from a listener that is not Dask
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ParameterError(
+            f"scheduler = {scheduler!r}: cannot connect to a Dask scheduler there within {connect_timeout:g} s "
+            f"({reason[:200]}); check the address and that the scheduler runs, or raise --connect-timeout."
+        ) from None
+    try:
+        try:
+            client.wait_for_workers(1, timeout=connect_timeout)
+        except (TimeoutError, OSError) as err:
+            raise ParameterError(
+                f"scheduler = {scheduler!r} has no workers (none joined within {connect_timeout:g} s): start some "
+                f"with `dask worker {scheduler} --nthreads 1`, or raise --connect-timeout."
+            ) from None
         futures = {
             client.submit(run_chunk, spec, index, key=f"edmsim-sweep-{spec.digest[:16]}-{index:06d}"): index
             for index in todo
@@ -593,6 +716,8 @@ def _run_on_cluster(spec: SweepSpec, todo: Sequence[int], scheduler: str) -> Ite
                 ) from None
             yield index, table
             future.release()
+    finally:
+        client.close(timeout=connect_timeout)
 
 
 def _manifest(spec: SweepSpec, finished: Iterable[int], complete: bool) -> dict[str, Any]:
@@ -612,28 +737,118 @@ def _manifest(spec: SweepSpec, finished: Iterable[int], complete: bool) -> dict[
     }
 
 
+_CHUNK_NAME = re.compile(r"^chunk_(\d{6,})\.parquet$")
+_LOCK_NAME = ".edmsim-sweep.lock"
+
+
+def _say(message: str) -> None:
+    """One line for the user on stderr (what a sweep did besides its work)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+@contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``out`` (``fcntl.flock`` on ``out/.edmsim-sweep.lock``) for a
+    run; a second sweep into the same folder is refused at once."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no lock
+        yield
+        return
+    path = out / _LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as err:
+        raise ParameterError(f"{out}: cannot create the sweep's lock file {path.name} ({err.strerror}).") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise ParameterError(
+                f"{out} is in use by another sweep that is still running (it holds {path}): "
+                "wait for it to finish, or use another output directory."
+            ) from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def _chunk_files(chunks: Path) -> dict[int, Path]:
+    """The chunk files in ``chunks`` by index; any other name (a copy, ``chunk_-1.parquet``)
+    is not a chunk and is ignored."""
+    found = {}
+    try:
+        entries = list(chunks.iterdir())
+    except OSError:
+        return found
+    for entry in entries:
+        match = _CHUNK_NAME.match(entry.name)
+        if match is not None and entry.name == chunk_path(chunks.parent, int(match.group(1))).name:
+            found[int(match.group(1))] = entry
+    return found
+
+
+def _chunk_problem(path: Path, spec: SweepSpec, index: int) -> str | None:
+    """Why the chunk file ``path`` is not chunk ``index`` of ``spec`` (None if it is): it
+    must be a readable Parquet file with the sweep's columns and exactly the rows of the
+    chunk's variants, in order."""
+    import pyarrow.parquet as pq
+
+    columns = ["variant", *spec.names, *spec.metric_columns, *STATS_COLUMNS, "status"]
+    try:
+        if not path.is_file():
+            return "it is not a regular file"
+        source = pq.ParquetFile(path)
+        names = source.schema_arrow.names
+        if names != columns:
+            return "its columns are not those of this sweep"
+        variants = source.read(columns=["variant"]).column(0).to_numpy(zero_copy_only=False)
+    except Exception as err:  # pyarrow raises many kinds for a damaged file
+        return f"it cannot be read ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else 'damaged'})"
+    rows = spec.chunk_range(index)
+    if len(variants) != len(rows):
+        return f"it has {len(variants)} rows, chunk {index} has {len(rows)}"
+    if not np.array_equal(variants, np.arange(rows.start, rows.stop)):
+        return f"its variants are not {rows.start} to {rows.stop - 1}"
+    return None
+
+
 def _prepare_output(out: Path, spec: SweepSpec, spec_text: str) -> set[int]:
-    """Check that ``out`` is new or holds this sweep, remove the temporary files of a
-    killed run, copy the spec, and return the chunks already done (their files exist:
-    a chunk file is only ever complete, as it is renamed into place)."""
+    """Check that ``out`` is new or holds this sweep, remove edmsim's own temporary files
+    left by a killed run, copy the spec, and return the chunks already done. A chunk file
+    that is damaged or holds other rows is named and recomputed (replaced when it is done)."""
     manifest_path, chunks = out / "manifest.json", out / "chunks"
-    if manifest_path.exists():
+    if manifest_path.exists() or manifest_path.is_symlink():
         try:
             old_hash = json.loads(manifest_path.read_text(encoding="utf-8"))["spec_hash"]
-        except (ValueError, KeyError, TypeError):
-            raise ParameterError(f"{manifest_path} is not a sweep manifest: use another output directory.") from None
+        except (OSError, ValueError, KeyError, TypeError):
+            old_hash = None
+        if not isinstance(old_hash, str) or re.fullmatch(r"[0-9a-f]{64}", old_hash) is None:
+            raise ParameterError(
+                f"{manifest_path} is not a sweep manifest (it has no valid spec_hash): "
+                "use another output directory, or delete it to start over."
+            )
         if old_hash != spec.digest:
             raise ParameterError(
                 f"{out} holds a different sweep (spec hash {old_hash[:12]}, this spec {spec.digest[:12]}): "
                 "use another output directory, or delete it to start over."
             )
-    elif chunks.exists() and any(chunks.glob("chunk_*.parquet")):
+    files = _chunk_files(chunks)
+    if files and not manifest_path.exists():
         raise ParameterError(f"{out} has chunk files but no manifest.json: use another output directory.")
-    for stale in [*out.glob(".*.tmp"), *chunks.glob(".*.tmp")]:  # left by a killed run
-        stale.unlink()
-    done = {int(p.stem.removeprefix("chunk_")) for p in chunks.glob("chunk_*.parquet")}
+    for folder in (out, chunks):  # only edmsim's own temporary files, of processes that are gone
+        remove_stale_temp_files(folder)
+    done = set()
+    for index, path in sorted(files.items()):
+        if index >= spec.n_chunks:
+            continue
+        problem = _chunk_problem(path, spec, index)
+        if problem is None:
+            done.add(index)
+        else:
+            _say(f"{path} is not a good chunk {index} ({problem}): it will be recomputed.")
     write_atomic(out / "spec.toml", lambda tmp: tmp.write_text(spec_text, encoding="utf-8"))
-    return {k for k in done if k < spec.n_chunks}
+    return done
 
 
 def _write_table(out: Path, spec: SweepSpec) -> Path:
@@ -711,8 +926,19 @@ def _write_figure(out: Path, spec: SweepSpec) -> Path | None:
     from .sweep_plots import plot_sweep_distribution, plot_sweep_heatmap
     from .units import display
 
+    import pyarrow.parquet as pq
+
     metric = spec.plot_metric
-    if spec.method == "grid" and len(spec.parameters) == 2:
+    if spec.method == "grid" and len(spec.parameters) != 2:
+        return None
+    values = pq.read_table(out / "metrics.parquet", columns=[metric]).column(0).to_numpy(zero_copy_only=False)
+    if not np.isfinite(np.asarray(values, dtype=float)).any():
+        _say(
+            f"No figure: sweep.plot_metric = {metric!r} has no finite value in any variant "
+            "(see the status column of metrics.parquet); the table and the dataset are written."
+        )
+        return None
+    if spec.method == "grid":
         ax = plot_sweep_heatmap(out, metric, x=spec.names[0], y=spec.names[1])
         return save_figure(ax, out / f"heatmap_{metric}.png")
     if spec.method != "grid":
@@ -726,41 +952,75 @@ def _write_figure(out: Path, spec: SweepSpec) -> Path | None:
     return None
 
 
-def run_sweep(spec_path: str | Path, out_dir: str | Path, scheduler: str | None = None, progress: bool = True) -> Path:
+def figure_path(out_dir: str | Path) -> Path | None:
+    """The figure a finished sweep in ``out_dir`` drew (None: none, or not finished)."""
+    try:
+        name = json.loads((Path(out_dir) / "manifest.json").read_text(encoding="utf-8")).get("figure")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return Path(out_dir) / name if isinstance(name, str) and "/" not in name else None
+
+
+def run_sweep(
+    spec_path: str | Path,
+    out_dir: str | Path,
+    scheduler: str | None = None,
+    progress: bool = True,
+    connect_timeout: float = 10.0,
+) -> Path:
     """Run the sweep of the spec file ``spec_path`` into ``out_dir`` and return ``out_dir``.
 
-    Chunks already in ``out_dir`` are kept (the manifest's spec hash must match); the rest
-    run here in one process (``scheduler=None``), or as one task per chunk on the Dask
-    cluster at ``scheduler`` (e.g. ``"tcp://127.0.0.1:8786"``; workers need edmsim
-    installed and are best started with one thread each, as a chunk is parallel itself).
-    Then writes ``metrics.parquet``, ``metrics.nc`` and the figure. ``progress`` shows a
-    bar on stderr. One run at a time per ``out_dir``.
+    Chunks already in ``out_dir`` are kept (the manifest's spec hash must match, and each
+    chunk file must hold its chunk's rows; a bad one is recomputed); the rest run here in
+    one process (``scheduler=None``), or as one task per chunk on the Dask cluster at
+    ``scheduler`` (e.g. ``"tcp://127.0.0.1:8786"``; workers need edmsim installed and are
+    best started with one thread each, as a chunk is parallel itself). Connecting to the
+    scheduler and waiting for its first worker each take at most ``connect_timeout``
+    seconds; with nothing left to run, the scheduler is not contacted. Then writes
+    ``metrics.parquet``, ``metrics.nc`` and the figure. ``progress`` shows a bar on stderr.
+    One run at a time per ``out_dir`` (a lock file refuses a second).
     """
     from tqdm import tqdm
 
     spec_path, out = Path(spec_path), Path(out_dir)
+    if isinstance(connect_timeout, bool) or not isinstance(connect_timeout, (int, float)) or not (
+        0 < connect_timeout <= 3600
+    ):
+        raise ParameterError(
+            f"connect_timeout = {connect_timeout!r} is not allowed: it must be a number of seconds > 0 and <= 3600."
+        )
     spec_text, spec = _read_spec(spec_path)
+    if scheduler is not None:
+        scheduler = _check_address(scheduler)
     out.mkdir(parents=True, exist_ok=True)
-    finished = _prepare_output(out, spec, spec_text)
-    write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
-    todo = [k for k in range(spec.n_chunks) if k not in finished]
-    done_variants = sum(len(spec.chunk_range(k)) for k in finished)
-    runs = _run_local(spec, todo) if scheduler is None else _run_on_cluster(spec, todo, scheduler)
-    with tqdm(
-        total=spec.n_variants,
-        initial=done_variants,
-        unit="variant",
-        desc="sweep",
-        file=sys.stderr,
-        disable=not progress,
-    ) as bar:
-        for index, table in runs:
-            _write_chunk(chunk_path(out, index), table)
-            finished.add(index)
-            write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
-            bar.update(len(table))
-    _write_table(out, spec)
-    _write_dataset(out, spec)
-    _write_figure(out, spec)
-    write_json(out / "manifest.json", _manifest(spec, finished, complete=True))
+    with _locked(out):
+        finished = _prepare_output(out, spec, spec_text)
+        write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
+        todo = [k for k in range(spec.n_chunks) if k not in finished]
+        done_variants = sum(len(spec.chunk_range(k)) for k in finished)
+        if not todo:
+            runs: Iterable[tuple[int, pd.DataFrame]] = ()
+        elif scheduler is None:
+            runs = _run_local(spec, todo)
+        else:
+            runs = _run_on_cluster(spec, todo, scheduler, float(connect_timeout))
+        with tqdm(
+            total=spec.n_variants,
+            initial=done_variants,
+            unit="variant",
+            desc="sweep",
+            file=sys.stderr,
+            disable=not progress,
+        ) as bar:
+            for index, table in runs:
+                _write_chunk(chunk_path(out, index), table)
+                finished.add(index)
+                write_json(out / "manifest.json", _manifest(spec, finished, complete=False))
+                bar.update(len(table))
+        _write_table(out, spec)
+        _write_dataset(out, spec)
+        figure = _write_figure(out, spec)
+        manifest = _manifest(spec, finished, complete=True)
+        manifest["figure"] = figure.name if figure is not None else None
+        write_json(out / "manifest.json", manifest)
     return out
