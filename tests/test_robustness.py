@@ -105,10 +105,25 @@ def copy_sweep(source: Path, target: Path) -> Path:
 # --------------------------------------------------------------------------- 1. outputs
 
 
-def test_params_out_to_a_device_refuses_and_leaves_the_device_alone() -> None:
-    result = invoke("params", "--out", "/dev/full")
-    assert_one_sentence_error(result, "/dev/full", "regular file")
-    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+def test_params_out_to_a_device_refuses_and_leaves_the_device_alone(tmp_path: Path) -> None:
+    # a device node of our own (like /dev/full), so that a regression cannot harm the real one
+    device = tmp_path / "full"
+    try:
+        os.mknod(device, stat.S_IFCHR | 0o666, os.makedev(1, 7))
+    except (PermissionError, OSError):
+        pytest.skip("creating a device node needs privileges here")
+    result = invoke("params", "--out", str(device))
+    assert_one_sentence_error(result, str(device), "a device", "regular file")
+    assert stat.S_ISCHR(os.stat(device).st_mode)
+    assert [p.name for p in tmp_path.iterdir()] == ["full"]
+
+
+def test_params_out_to_a_fifo_refuses_and_leaves_it_alone(tmp_path: Path) -> None:
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    result = invoke("params", "--out", str(fifo))
+    assert_one_sentence_error(result, str(fifo), "a FIFO", "regular file")
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
 
 
 @pytest.mark.parametrize("kind", ["fifo", "folder"])
@@ -462,9 +477,22 @@ def test_a_complete_sweep_does_not_contact_the_scheduler(
     assert (out / "metrics.parquet").read_bytes() == table
 
 
-def test_connect_timeout_option_is_checked() -> None:
-    result = invoke("sweep", "spec.toml", "--out", "x", "--connect-timeout", "-1")
-    assert result.exit_code == 2 and "--connect-timeout" in result.stderr
+def test_connect_timeout_option_reaches_the_sweep_and_is_checked(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen = {}
+    monkeypatch.setattr(edmsim.sweep, "run_sweep", lambda spec, out, **kw: seen.update(kw) or out)
+    spec = write_spec(tmp_path)
+    result = invoke("sweep", str(spec), "--out", str(tmp_path / "x"), "--scheduler", "tcp://127.0.0.1:9",
+                    "--connect-timeout", "2.5")
+    assert result.exit_code == 0, result.output
+    assert seen["connect_timeout"] == 2.5 and seen["scheduler"] == "tcp://127.0.0.1:9"
+    result = invoke("sweep", str(spec), "--out", str(tmp_path / "x"), "--connect-timeout", "-1")
+    assert_one_sentence_error(result, "--connect-timeout")
+    assert result.exit_code == 2
+    with pytest.raises(ParameterError) as err:
+        run_sweep(spec, tmp_path / "y", connect_timeout=0)
+    one_sentence(err, "connect_timeout")
 
 
 # ------------------------------------------------------------------------- 11. report
