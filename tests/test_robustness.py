@@ -178,14 +178,53 @@ def test_stale_temp_files_of_a_killed_run_are_removed_and_nothing_else(tmp_path:
     assert all(p.exists() for p in kept)
 
 
+KILLED_MID_WRITE = """
+import os, signal, sys
+from pathlib import Path
+from edmsim.result import write_atomic
+
+def write(tmp):
+    tmp.write_text("half a trace", encoding="utf-8")
+    os.kill(os.getpid(), signal.SIGKILL)  # killed mid-write, as a user's kill -9
+
+write_atomic(Path(sys.argv[1]), write)
+"""
+
+
+def test_a_run_killed_mid_write_leaves_a_temp_file_the_next_run_removes(tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    trace = out / "traces" / "open-loop_linear.csv"
+    killed = subprocess.run([sys.executable, "-c", KILLED_MID_WRITE, str(trace)], timeout=120)
+    assert killed.returncode == -9
+    left = list((out / "traces").glob(".*.tmp"))
+    assert len(left) == 1 and not trace.exists()
+    result = invoke("simulate", "--experiment", "open-loop", "--model", "linear", "--out", str(out))
+    assert result.exit_code == 0, result.output
+    assert not list(out.rglob("*.tmp")) and trace.is_file()
+
+
+def test_params_out_removes_its_own_stale_temp_file(tmp_path: Path) -> None:
+    out = tmp_path / "my.toml"
+    stale = tmp_path / f".my.toml.edmsim-{dead_pid()}-abcdefgh.tmp"
+    other = tmp_path / f".other.toml.edmsim-{dead_pid()}-abcdefgh.tmp"  # another file's: left alone here
+    stale.write_text("partial", encoding="utf-8")
+    other.write_text("partial", encoding="utf-8")
+    result = invoke("params", "--out", str(out))
+    assert result.exit_code == 0, result.output
+    assert not stale.exists() and other.exists() and out.is_file()
+
+
 def test_a_sweep_keeps_the_users_own_tmp_files(tmp_path: Path) -> None:
     out = tmp_path / "out"
     (out / "chunks").mkdir(parents=True)
     mine = [out / ".mine.tmp", out / "chunks" / ".notes.tmp"]
-    for path in mine:
+    gone = dead_pid()
+    stale = [out / f".metrics.parquet.edmsim-{gone}-abcdefgh.tmp", out / "chunks" / f".chunk_000001.parquet.edmsim-{gone}-abcdefgh.tmp"]
+    for path in mine + stale:
         path.write_text("mine", encoding="utf-8")
     run_sweep(write_spec(tmp_path), out, progress=False)
     assert all(p.read_text(encoding="utf-8") == "mine" for p in mine)
+    assert not any(p.exists() for p in stale)
 
 
 def test_write_atomic_names_its_temp_file_with_its_own_pattern(tmp_path: Path) -> None:

@@ -23,7 +23,7 @@ from .params import ParameterError, SolverParams, SystemParams
 from .plotting import plot_signal, save_figure
 from .presets import PRESETS, get_preset
 from .report import MODELS, build_report, findings, format_metric
-from .result import SimulationError, SimulationResult, remove_stale_temp_files, write_atomic, write_json
+from .result import SimulationError, SimulationResult, output_target, remove_stale_temp_files, write_atomic, write_json
 from .units import display
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -188,6 +188,8 @@ def params(preset: str, out: Path | None) -> None:
     if out is None:
         click.echo(text, nl=False)
     else:
+        target = output_target(out)
+        remove_stale_temp_files(target.parent, target.name)
         _write_text(out, text)
         click.echo(f"Wrote {out}.")
 

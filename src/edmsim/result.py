@@ -125,11 +125,10 @@ def write_atomic(path: Path, write: Any) -> None:
 
     A symbolic link is written through (its target is replaced, the link stays); a path
     that exists and is not a regular file is refused (:class:`OutputPathError`). The
-    temporary file is ``.NAME.edmsim-PID-XXXXXXXX.tmp``; those of the same name left by a
-    killed process are removed first."""
+    temporary file is ``.NAME.edmsim-PID-XXXXXXXX.tmp``; :func:`remove_stale_temp_files`
+    removes those a killed process left (the commands call it once per output folder)."""
     target = output_target(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_temp_files(target.parent, target.name)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.edmsim-{os.getpid()}-", suffix=TEMP_SUFFIX)
     os.close(fd)
     try:
