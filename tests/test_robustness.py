@@ -545,7 +545,7 @@ def test_a_run_that_does_not_move_gets_no_verdict() -> None:
     results = {e: {m: edmsim.simulate(params, e, m) for m in ("linear", "nonlinear")} for e in edmsim.EXPERIMENTS}
     assert results["open-loop"]["nonlinear"].metrics["peak_velocity_rad_s"] == 0.0
     found = findings(results)
-    assert found and not any(f.verdict in ("reproduced", "partly") for f in found)
+    assert len(found) == 9 and all(f.verdict == "not judged" for f in found), [f.verdict for f in found]
     peak = next(f for f in found if "lower maximum speed" in f.claim)
     assert peak.verdict == "not judged" and "did not move" in peak.evidence
 

@@ -8,7 +8,7 @@ parameters; only the metrics are kept, so memory does not grow with the trace le
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -28,8 +28,9 @@ def simulate_batch(
 ) -> pd.DataFrame:
     """Run every variant; one row per variant, in order: metrics, solver statistics and
     ``status`` ("success" or the solver's message). All variants share one solver setting."""
-    if isinstance(variants, (SystemParams, str, bytes, dict)) or not isinstance(variants, Sequence):
+    if isinstance(variants, (SystemParams, str, bytes, Mapping)) or not isinstance(variants, Iterable):
         raise ParameterError(f"variants = {variants!r:.80} has the wrong type: expected a list of SystemParams.")
+    variants = list(variants)
     for i, v in enumerate(variants):
         if not isinstance(v, SystemParams):
             raise ParameterError(f"variants[{i}] = {v!r:.80} has the wrong type: expected a SystemParams.")

@@ -199,7 +199,8 @@ def _edm(results: Results) -> list[Finding]:
 
 MOVED = 0.01
 """A run "moved" if its tracked signal went at least this fraction of the way from the
-start to the reference; a finding needs both runs of its experiment to have moved."""
+start towards the reference (a gap that only grows by erosion did not); a finding needs
+both runs of its experiment to have moved."""
 
 
 def _still(results: Results, experiment: str) -> list[str]:
@@ -209,8 +210,8 @@ def _still(results: Results, experiment: str) -> list[str]:
         res = results[experiment][model]
         spec = res.experiment
         start, reference = spec.initial(res.params), spec.reference(res.params)
-        travel = np.max(np.abs(np.asarray(res[spec.tracked]) - start), initial=0.0)
-        if not travel >= MOVED * abs(reference - start):
+        towards = np.sign(reference - start) * (np.asarray(res[spec.tracked]) - start)  # erosion alone does not count
+        if not np.max(towards, initial=0.0) >= MOVED * abs(reference - start):
             still.append(model)
     return still
 
