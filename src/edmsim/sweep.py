@@ -678,12 +678,11 @@ def _run_on_cluster(
     """One Dask task per chunk; results come back here as they finish. A task lost with
     its worker is run again by the scheduler, and only its first result arrives.
     Connecting (including the handshake) and waiting for a first worker each take at most
-    ``connect_timeout`` seconds."""
+    ``connect_timeout`` seconds, and happen at once, before the first result is asked for."""
     import dask
     from distributed import Client, KilledWorker, as_completed
 
     _probe_scheduler(scheduler, connect_timeout)
-    client = None
     try:
         with dask.config.set({"distributed.comm.timeouts.connect": f"{connect_timeout}s"}):
             client = Client(scheduler, set_as_default=False, timeout=connect_timeout)
@@ -694,30 +693,35 @@ def _run_on_cluster(
             f"({reason[:200]}); check the address and that the scheduler runs, or raise --connect-timeout."
         ) from None
     try:
-        try:
-            client.wait_for_workers(1, timeout=connect_timeout)
-        except (TimeoutError, OSError) as err:
-            raise ParameterError(
-                f"scheduler = {scheduler!r} has no workers (none joined within {connect_timeout:g} s): start some "
-                f"with `dask worker {scheduler} --nthreads 1`, or raise --connect-timeout."
-            ) from None
-        futures = {
-            client.submit(run_chunk, spec, index, key=f"edmsim-sweep-{spec.digest[:16]}-{index:06d}"): index
-            for index in todo
-        }
-        for future in as_completed(futures, loop=client.loop):
-            index = futures.pop(future)
-            try:
-                table = future.result()
-            except KilledWorker as err:
-                raise SimulationError(
-                    f"chunk {index} was lost with every worker that ran it ({err}); the finished chunks are "
-                    "kept: fix the workers (memory, edmsim installed) and run the sweep again to resume."
-                ) from None
-            yield index, table
-            future.release()
-    finally:
+        client.wait_for_workers(1, timeout=connect_timeout)
+    except (TimeoutError, OSError):
         client.close(timeout=connect_timeout)
+        raise ParameterError(
+            f"scheduler = {scheduler!r} has no workers (none joined within {connect_timeout:g} s): start some "
+            f"with `dask worker {scheduler} --nthreads 1`, or raise --connect-timeout."
+        ) from None
+
+    def results() -> Iterator[tuple[int, pd.DataFrame]]:
+        try:
+            futures = {
+                client.submit(run_chunk, spec, index, key=f"edmsim-sweep-{spec.digest[:16]}-{index:06d}"): index
+                for index in todo
+            }
+            for future in as_completed(futures, loop=client.loop):
+                index = futures.pop(future)
+                try:
+                    table = future.result()
+                except KilledWorker as err:
+                    raise SimulationError(
+                        f"chunk {index} was lost with every worker that ran it ({err}); the finished chunks are "
+                        "kept: fix the workers (memory, edmsim installed) and run the sweep again to resume."
+                    ) from None
+                yield index, table
+                future.release()
+        finally:
+            client.close(timeout=connect_timeout)
+
+    return results()
 
 
 def _manifest(spec: SweepSpec, finished: Iterable[int], complete: bool) -> dict[str, Any]:
