@@ -48,3 +48,36 @@ def test_variants_must_share_one_solver_block() -> None:
     base = edmsim.lee2016()
     with pytest.raises(edmsim.ParameterError, match="solver"):
         simulate_batch([base, base.with_values({"solver.rtol": 1e-5})], "servo")
+
+
+def test_a_run_in_many_chunks_takes_the_steps_of_a_single_run_and_its_metrics_to_the_bit() -> None:
+    """25 001 output rows, so a batch variant is integrated in 7 pieces (twice): the same
+    steps, evaluations and metrics as one single run."""
+    params = edmsim.lee2016().with_values({"solver.output_interval_s": 2e-5})
+    single = edmsim.simulate(params, "servo")
+    assert len(single.time_s) > 6 * 4096, "precondition: several chunks"
+    table = simulate_batch([params], "servo")
+    for name, value in single.metrics.items():
+        assert _same(value, table.loc[0, name]), name
+    for name in ("steps", "rejected_steps", "rhs_evaluations", "events"):
+        assert table.loc[0, name] == single.stats[name], name
+    assert table.loc[0, "peak_voltage_cmd_v"] == np.max(np.abs(single["voltage_cmd_v"]))
+
+
+def test_batch_memory_does_not_grow_with_the_trace_length() -> None:
+    """Peak resident memory of a fresh process running two variants with 20 thousand and
+    with 2 million output rows each: a full trace would be 2 x 2e6 rows x 8 bytes x the
+    system's signals (about 0.7 GB more); the chunked batch holds 4096 rows a variant."""
+    import subprocess
+    import sys
+
+    code = (
+        "import resource, edmsim\n"
+        "from edmsim.batch import simulate_batch\n"
+        "p = edmsim.lee2016().with_values({'experiment.servo_duration_s': 2.0, 'solver.output_interval_s': %r})\n"
+        "simulate_batch([p, p], 'servo')\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+    )
+    peaks = [int(subprocess.run([sys.executable, "-c", code % interval], capture_output=True, text=True, check=True)
+                 .stdout.split()[-1]) for interval in (1e-4, 1e-6)]
+    assert peaks[1] - peaks[0] < 50_000, peaks  # kB: less than 50 MB more for 100x the rows

@@ -202,3 +202,14 @@ def test_nonlinear_open_loop_reaches_a_lower_top_speed_than_the_linear_one(
     linear = results[("open-loop", "linear")]["motor_speed_rad_s"]
     nonlinear = results[("open-loop", "nonlinear")]["motor_speed_rad_s"]
     assert nonlinear.max() < linear.max()
+
+
+@pytest.mark.parametrize("experiment", ["servo", "edm"])
+def test_a_run_with_progress_is_the_same_run_to_the_bit(preset: SystemParams, experiment: str) -> None:
+    """With ``progress`` the run goes in pieces of output rows; it takes exactly the same steps."""
+    params = preset.with_values({"solver.output_interval_s": 1e-5})
+    plain = simulate(params, experiment)
+    shown = simulate(params, experiment, progress=True)
+    assert plain.stats == shown.stats
+    for name in plain.signals:
+        assert np.array_equal(plain[name], shown[name], equal_nan=True), name

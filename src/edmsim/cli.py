@@ -202,7 +202,7 @@ def _clean(out: Path) -> None:
 
 def _run(system: SystemParams, experiment: str, model: Model, solver: SolverParams | None = None) -> SimulationResult:
     """One run; a run whose metrics are not finite is a failure, never a result."""
-    result = run_experiment(system, experiment, model, solver=solver)
+    result = run_experiment(system, experiment, model, solver=solver, progress=True)
     bad = [f"{k} = {v}" for k, v in result.metrics.items() if isinstance(v, float) and math.isinf(v)]
     if bad:
         raise SimulationError(

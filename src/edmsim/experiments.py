@@ -155,12 +155,15 @@ def simulate(
     model: Model = "nonlinear",
     *,
     solver: SolverParams | None = None,
+    progress: bool = False,
 ) -> SimulationResult:
     """Run one experiment on one model and return its :class:`SimulationResult`.
 
     ``model="linear"`` switches every servo nonlinearity off (:meth:`SystemParams.linear`);
     the EDM process equations are the same in both. ``solver`` overrides ``params.solver``.
-    Raises :class:`SimulationError` if the integration fails (never returns NaN traces).
+    ``progress`` shows the simulated time on stderr once a run has taken 2 s (the results
+    are the same to the bit). Raises :class:`SimulationError` if the integration fails
+    (never returns NaN traces).
     """
     if not isinstance(params, SystemParams):
         raise ParameterError(f"params = {params!r} has the wrong type: expected a SystemParams, e.g. edmsim.lee2016().")
@@ -172,7 +175,7 @@ def simulate(
     run_params = params.model(model)
     solver = solver or run_params.solver
     system = system_for(experiment, run_params.controller.kind)
-    run = system.run(system.pack(run_params), spec.duration_s(run_params), solver)
+    run = system.run(system.pack(run_params), spec.duration_s(run_params), solver, progress=progress)
     if run.status != STATUS_OK:
         raise SimulationError(f"{experiment} ({model}) failed at the solver: {run.message}.")
     signals = {name: run.out[:, k].copy() for k, name in enumerate(system.signal_names)}

@@ -19,7 +19,7 @@ import numpy as np
 from ._jit import jit
 from .components.servo_drive import ST_BLOCKED
 
-__all__ = ["METRIC_NAMES", "N_METRICS", "metric_names", "metrics_dict", "step_metrics", "step_metrics_kernel"]
+__all__ = ["METRIC_NAMES", "N_ACC", "N_METRICS", "metric_names", "metrics_dict", "step_metrics", "step_metrics_kernel"]
 
 (M_RISE, M_SETTLE, M_OVERSHOOT, M_PAST, M_SSE, M_PEAK, M_IAE, M_ITAE, M_TREF, M_SHORT, M_TAIL, M_LIMIT, N_METRICS) = range(13)
 
@@ -40,84 +40,133 @@ METRIC_NAMES = (
 )
 
 
-@jit
-def _first_crossing(time_s, signal, initial, span, level):
-    """First time ``(signal - initial) / span`` reaches ``level`` (linear interpolation); NaN if never."""
-    prev = 0.0
-    for k in range(time_s.shape[0]):
-        progress = (signal[k] - initial) / span
-        if progress >= level:
-            if k == 0:
-                return time_s[0]
-            return time_s[k - 1] + (level - prev) / (progress - prev) * (time_s[k] - time_s[k - 1])
-        prev = progress
-    return math.nan
+# accumulator slots of the two streaming passes (see step_metrics_kernel)
+(
+    A_N, A_T_PREV, A_Y_PREV, A_STOP_PREV, A_PAST, A_PEAK_V, A_IAE, A_ITAE, A_SHORT, A_TREF, A_TREF_PREV,
+    A_LO, A_HI, A_REV, A_DIR, A_IN_TAIL_PREV, A_FINAL,
+    A_R10, A_R90, A_PREV_PROGRESS, A_SETTLE, A_SETTLE_PENDING, A_PEAK_PROGRESS, N_ACC,
+) = range(24)
 
 
 @jit
-def step_metrics_kernel(time_s, signal, velocity, stop_mode, initial, reference, band, tail, out):
-    """Fill ``out[N_METRICS]`` with the metrics of ``signal(time_s)`` (NaN: not reached);
-    ``stop_mode`` is the solver's stop-mode signal (2 while the electrode is on the workpiece)."""
-    n = time_s.shape[0]
-    final = signal[n - 1]
-    travel = final - initial
-    if travel != 0.0:
-        out[M_RISE] = _first_crossing(time_s, signal, initial, travel, 0.9) - _first_crossing(
-            time_s, signal, initial, travel, 0.1
-        )
-    else:
-        out[M_RISE] = math.nan
-    settle = 0.0
-    peak_progress = 0.0
-    past = 0.0
+def metrics_start(acc, reference, initial):
+    """Reset the accumulators before the first pass."""
+    for k in range(N_ACC):
+        acc[k] = 0.0
+    acc[A_TREF] = 0.0 if reference == initial else math.nan
+    acc[A_LO], acc[A_HI] = math.inf, -math.inf
+    acc[A_R10], acc[A_R90] = math.nan, math.nan
+
+
+@jit
+def metrics_pass1(acc, t, y, v, stop, initial, reference, t_tail):
+    """First pass, one sample: everything that needs no final value (past the reference,
+    peak speed, IAE, ITAE, short circuit, time to reference, the tail's swing) and the final value."""
+    k = acc[A_N]
     direction = 1.0 if reference >= initial else -1.0
-    peak_v = 0.0
-    iae = 0.0
-    itae = 0.0
-    shorted = 0.0
-    for k in range(n):
-        if abs(signal[k] - final) > band * abs(travel):
-            settle = time_s[min(k + 1, n - 1)]
-        if travel != 0.0:
-            peak_progress = max(peak_progress, (signal[k] - initial) / travel)
-        past = max(past, direction * (signal[k] - reference))
-        peak_v = max(peak_v, abs(velocity[k]))
-        if k > 0:  # trapezoidal rule
-            dt = time_s[k] - time_s[k - 1]
-            e0 = abs(signal[k - 1] - reference)
-            e1 = abs(signal[k] - reference)
-            iae += 0.5 * dt * (e0 + e1)
-            if stop_mode[k - 1] == ST_BLOCKED:
-                shorted += dt
-            itae += 0.5 * dt * (time_s[k - 1] * e0 + time_s[k] * e1)
-    out[M_SETTLE] = settle
-    out[M_OVERSHOOT] = max(0.0, peak_progress - 1.0) * 100.0
-    out[M_PAST] = past
-    out[M_SSE] = final - reference
-    out[M_PEAK] = peak_v
-    out[M_IAE] = iae
-    out[M_ITAE] = itae
-    out[M_SHORT] = shorted
-    out[M_TREF] = _first_crossing(time_s, signal, initial, reference - initial, 1.0) if reference != initial else 0.0
-    # tail: peak-to-peak and direction reversals over the last ``tail`` of the run
-    t_tail = time_s[n - 1] * (1.0 - tail)
-    lo, hi = math.inf, -math.inf
-    reversals = 0
-    last_dir = 0.0
-    for k in range(n):
-        if time_s[k] < t_tail:
-            continue
-        lo = min(lo, signal[k])
-        hi = max(hi, signal[k])
-        if k > 0 and time_s[k - 1] >= t_tail:
-            step = signal[k] - signal[k - 1]
+    acc[A_PAST] = max(acc[A_PAST], direction * (y - reference))
+    acc[A_PEAK_V] = max(acc[A_PEAK_V], abs(v))
+    if k > 0:  # trapezoidal rule
+        dt = t - acc[A_T_PREV]
+        e0 = abs(acc[A_Y_PREV] - reference)
+        e1 = abs(y - reference)
+        acc[A_IAE] += 0.5 * dt * (e0 + e1)
+        if acc[A_STOP_PREV] == ST_BLOCKED:
+            acc[A_SHORT] += dt
+        acc[A_ITAE] += 0.5 * dt * (acc[A_T_PREV] * e0 + t * e1)
+    if math.isnan(acc[A_TREF]):  # first time the reference is reached (linear interpolation)
+        progress = (y - initial) / (reference - initial)
+        if progress >= 1.0:
+            acc[A_TREF] = t if k == 0 else acc[A_T_PREV] + (1.0 - acc[A_TREF_PREV]) / (progress - acc[A_TREF_PREV]) * (
+                t - acc[A_T_PREV])
+        acc[A_TREF_PREV] = progress
+    if t >= t_tail:  # tail: swing and direction reversals
+        acc[A_LO] = min(acc[A_LO], y)
+        acc[A_HI] = max(acc[A_HI], y)
+        if k > 0 and acc[A_IN_TAIL_PREV] > 0.5:
+            step = y - acc[A_Y_PREV]
             if step != 0.0:
                 step_dir = 1.0 if step > 0.0 else -1.0
-                if last_dir != 0.0 and step_dir != last_dir:
-                    reversals += 1
-                last_dir = step_dir
-    out[M_TAIL] = hi - lo
-    out[M_LIMIT] = 1.0 if (hi - lo > band * abs(travel) and reversals >= 2) else 0.0
+                if acc[A_DIR] != 0.0 and step_dir != acc[A_DIR]:
+                    acc[A_REV] += 1.0
+                acc[A_DIR] = step_dir
+        acc[A_IN_TAIL_PREV] = 1.0
+    else:
+        acc[A_IN_TAIL_PREV] = 0.0
+    acc[A_T_PREV], acc[A_Y_PREV], acc[A_STOP_PREV], acc[A_FINAL] = t, y, stop, y
+    acc[A_N] = k + 1
+
+
+@jit
+def metrics_middle(acc):
+    """Between the passes: the sample counter restarts."""
+    acc[A_N] = 0.0
+    acc[A_PREV_PROGRESS] = 0.0
+
+
+@jit
+def metrics_pass2(acc, t, y, initial, band):
+    """Second pass, one sample: what is relative to the travel to the final value (rise
+    crossings, the last exit from the settling band, the peak progress)."""
+    k = acc[A_N]
+    travel = acc[A_FINAL] - initial
+    if acc[A_SETTLE_PENDING] > 0.5:
+        acc[A_SETTLE] = t
+        acc[A_SETTLE_PENDING] = 0.0
+    if abs(y - acc[A_FINAL]) > band * abs(travel):
+        acc[A_SETTLE_PENDING] = 1.0
+        if k == 0:
+            acc[A_SETTLE] = t
+    if travel != 0.0:
+        progress = (y - initial) / travel
+        prev = acc[A_PREV_PROGRESS]
+        if math.isnan(acc[A_R10]) and progress >= 0.1:
+            acc[A_R10] = t if k == 0 else acc[A_T_PREV] + (0.1 - prev) / (progress - prev) * (t - acc[A_T_PREV])
+        if math.isnan(acc[A_R90]) and progress >= 0.9:
+            acc[A_R90] = t if k == 0 else acc[A_T_PREV] + (0.9 - prev) / (progress - prev) * (t - acc[A_T_PREV])
+        acc[A_PEAK_PROGRESS] = max(acc[A_PEAK_PROGRESS], progress)
+        acc[A_PREV_PROGRESS] = progress
+    acc[A_T_PREV] = t
+    acc[A_N] = k + 1
+
+
+@jit
+def metrics_finish(acc, initial, reference, band, out):
+    """``out[N_METRICS]`` from the accumulators after both passes (NaN: not reached)."""
+    final = acc[A_FINAL]
+    travel = final - initial
+    if acc[A_SETTLE_PENDING] > 0.5:  # outside the band at the very end: settles at the last sample
+        acc[A_SETTLE] = acc[A_T_PREV]
+    out[M_RISE] = acc[A_R90] - acc[A_R10] if travel != 0.0 else math.nan
+    out[M_SETTLE] = acc[A_SETTLE]
+    out[M_OVERSHOOT] = max(0.0, acc[A_PEAK_PROGRESS] - 1.0) * 100.0
+    out[M_PAST] = acc[A_PAST]
+    out[M_SSE] = final - reference
+    out[M_PEAK] = acc[A_PEAK_V]
+    out[M_IAE] = acc[A_IAE]
+    out[M_ITAE] = acc[A_ITAE]
+    out[M_SHORT] = acc[A_SHORT]
+    out[M_TREF] = acc[A_TREF]
+    out[M_TAIL] = acc[A_HI] - acc[A_LO]
+    out[M_LIMIT] = 1.0 if (acc[A_HI] - acc[A_LO] > band * abs(travel) and acc[A_REV] >= 2.0) else 0.0
+
+
+@jit
+def step_metrics_kernel(time_s, signal, velocity, stop_mode, initial, reference, band, tail, out, acc):
+    """Fill ``out[N_METRICS]`` with the metrics of ``signal(time_s)`` (NaN: not reached);
+    ``stop_mode`` is the solver's stop-mode signal (2 while the electrode is on the workpiece).
+
+    The same two streaming passes as the batch kernel, which feeds them chunk by chunk (so
+    that a batch's memory does not grow with the trace length); ``acc`` (N_ACC) is scratch."""
+    n = time_s.shape[0]
+    t_tail = time_s[n - 1] * (1.0 - tail)
+    metrics_start(acc, reference, initial)
+    for k in range(n):
+        metrics_pass1(acc, time_s[k], signal[k], velocity[k], stop_mode[k], initial, reference, t_tail)
+    metrics_middle(acc)
+    for k in range(n):
+        metrics_pass2(acc, time_s[k], signal[k], initial, band)
+    metrics_finish(acc, initial, reference, band, out)
 
 
 def metric_names(unit: str, velocity_unit: str) -> tuple[str, ...]:
@@ -172,5 +221,6 @@ def step_metrics(
         float(band),
         float(tail),
         values,
+        np.empty(N_ACC),
     )
     return metrics_dict(values, unit, velocity_unit)

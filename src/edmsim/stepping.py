@@ -105,8 +105,8 @@ class Stepper:
         self._stats[:] = 0
         status = self.system.module.advance(
             self._p, t0, t1, t1, 1, solver.rtol, self._atol, solver.max_step_s, int(solver.max_steps), self._row,
-            self._stats, self._work, self._mode, self._mem, self._g,
-        )
+            self._stats, self._work, self._mode, self._mem, self._g, -1, True,
+        )[0]
         if status != S.STATUS_OK:
             raise SimulationError(f"step at t = {t0:.6g} s failed at the solver: {S.STATUS_MESSAGES[int(status)]}.")
         self.time_s, self._steps = t1, self._steps + 1

@@ -229,20 +229,49 @@ class System:
 
     # --- running ----------------------------------------------------------------------------------
     def run(
-        self, p: np.ndarray, duration_s: float, solver: SolverParams, x0: np.ndarray | None = None
+        self, p: np.ndarray, duration_s: float, solver: SolverParams, x0: np.ndarray | None = None, *,
+        progress: bool = False,
     ) -> KernelRun:
-        """Integrate from ``x0`` (default :meth:`initial_state`) for ``duration_s``."""
+        """Integrate from ``x0`` (default :meth:`initial_state`) for ``duration_s``. With
+        ``progress`` a bar on stderr shows the simulated time once the run has taken 2 s;
+        the run goes in pieces of output rows then, with exactly the steps of one call."""
         mod = self.module
         x0 = self.initial_state(p) if x0 is None else np.asarray(x0, dtype=float)
-        out = np.full((mod.output_rows(duration_s, solver.output_interval_s), self.n_signals), np.nan)
+        dt = solver.output_interval_s
+        out = np.full((mod.output_rows(duration_s, dt), self.n_signals), np.nan)
         stats = np.zeros(S.N_STATS, dtype=np.int64)
         work = np.zeros((mod.N_WORK, self.n_states))
-        status = mod.integrate(
-            p, x0, duration_s, solver.output_interval_s, solver.rtol, self.atol(solver), solver.max_step_s,
-            int(solver.max_steps), out, stats, work, np.zeros(max(self.n_modes, 1), np.int64),
-            np.zeros(max(self.n_memory, 1)), np.zeros((2, max(self.n_guards, 1))),
-        )
+        mode, mem = np.zeros(max(self.n_modes, 1), np.int64), np.zeros(max(self.n_memory, 1))
+        g = np.zeros((2, max(self.n_guards, 1)))
+        args = (solver.rtol, self.atol(solver), solver.max_step_s, int(solver.max_steps))
+        if not progress:
+            status = mod.integrate(p, x0, duration_s, dt, *args, out, stats, work, mode, mem, g)
+        else:
+            status = self._run_in_pieces(p, x0, duration_s, dt, args, out, stats, work, mode, mem, g)
         return KernelRun(self, out, work[0].copy(), dict(zip(S.STATS_NAMES, (int(s) for s in stats))), int(status))
+
+    def _run_in_pieces(self, p: np.ndarray, x0: np.ndarray, duration_s: float, dt: float, args: tuple,
+                       out: np.ndarray, stats: np.ndarray, work: np.ndarray, mode: np.ndarray, mem: np.ndarray,
+                       g: np.ndarray) -> int:
+        from tqdm import tqdm
+
+        mod = self.module
+        work[0] = x0
+        if not mod.start(work[0], mode, mem, p, g[1]):
+            return S.STATUS_TOO_MANY_EVENTS
+        mod.record(0.0, work[0], mode, mem, p, out, 0)
+        work[mod.H_ROW, 0] = min(args[2], 1e-7, duration_s)
+        rows, t, fresh, n_out = 1, 0.0, True, out.shape[0]
+        piece = max(4096, n_out // 200)
+        with tqdm(total=duration_s, unit="s", unit_scale=True, desc="simulated", delay=2.0, leave=False) as bar:
+            while rows < n_out:
+                status, written, t_new = mod.advance(p, t, duration_s, dt, rows, *args, out[rows:], stats, work, mode,
+                                                     mem, g, piece, fresh)
+                if status != S.STATUS_OK:
+                    return int(status)
+                bar.update(t_new - t)
+                rows, t, fresh = rows + written, t_new, False
+        return S.STATUS_OK
 
     # --- the generated module ---------------------------------------------------------------------
     @cached_property

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit, prange
 
 from edmsim._jit import jit
-from edmsim.metrics import N_METRICS, step_metrics_kernel
+from edmsim.metrics import N_ACC, N_METRICS, metrics_finish, metrics_middle, metrics_pass1, metrics_pass2, metrics_start
 from edmsim.solver.status import (
     N_STATS, ST_EVENTS, ST_REJECTED, ST_RHS, ST_STEPS, STATUS_MAX_STEPS, STATUS_NOT_FINITE, STATUS_OK,
     STATUS_STEP_TOO_SMALL, STATUS_TOO_MANY_EVENTS,
@@ -159,17 +159,25 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, out, stats,
         return STATUS_TOO_MANY_EVENTS
     record(0.0, work[0], mode, mem, p, out, 0)
     work[H_ROW, 0] = min(max_step, 1e-7, t_end)
-    return advance(p, 0.0, t_end, dt_out, 1, rtol, atol, max_step, max_steps, out[1:], stats, work, mode, mem, g)
+    return advance(p, 0.0, t_end, dt_out, 1, rtol, atol, max_step, max_steps, out[1:], stats, work, mode, mem, g,
+                   -1, True)[0]
 
 
 @jit
-def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, out, stats, work, mode, mem, g):
+def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, out, stats, work, mode, mem, g,
+            row_budget, fresh):
     """Continue from the state in ``work[0]`` at ``t0``, with the modes and memory as they
-    are, to ``t_end``; returns the status code and leaves the state in ``work[0]``.
+    are, to ``t_end``; returns ``(status, rows written, time reached)`` and leaves the state
+    in ``work[0]``.
 
     Row ``j`` of ``out`` receives the signals at ``(k_first + j) dt_out``, for the output
     times in ``(t0, t_end]``; ``work[H_ROW, 0]`` carries the step size from one call to the
-    next (a stepping controller calls this once per control period)."""
+    next (a stepping controller calls this once per control period). With ``row_budget >= 0``
+    it returns after the step in which that many rows are written, without shortening that
+    step (``out`` must hold the rows of one more step, ``max_step / dt_out + 2``), so that a
+    run in pieces takes exactly the steps of a run in one call; ``fresh = False`` on the
+    next call then reuses the derivative in ``work[1]`` (first same as last) instead of
+    evaluating it again."""
     ns = N_STATES
     n_out = out.shape[0]
     y, f0, k2, k3, k4, k5, k6 = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
@@ -177,9 +185,11 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, out,
     g_end, g_tmp = g[0], g[1]
     t = t0
     j_out = 0
-    rhs(t, y, mode, mem, p, f0)
-    stats[ST_RHS] += 1
+    if fresh:
+        rhs(t, y, mode, mem, p, f0)
+        stats[ST_RHS] += 1
     h = work[H_ROW, 0]
+    budget_spent = False
     status = STATUS_OK
     while t < t_end * (1.0 - 1e-14):
         if stats[ST_STEPS] + stats[ST_REJECTED] >= max_steps:
@@ -274,12 +284,60 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, out,
             h = max(h_done, 0.5 * h)
         else:
             h = h_prop if hit else h * factor
+        if 0 <= row_budget <= j_out:
+            budget_spent = True
+            break
     work[H_ROW, 0] = h
-    if status == STATUS_OK:
+    if status == STATUS_OK and not budget_spent:
         while j_out < n_out:  # rounding at the very end: the final state
             record((k_first + j_out) * dt_out, y, mode, mem, p, out, j_out)
             j_out += 1
-    return status
+    return status, j_out, t
+
+
+CHUNK_ROWS = 4096  # output rows a batch variant holds at a time
+
+
+@jit
+def _feed(second, r, acc, tracked, velocity, stop_mode, peak_of, initial, reference, band, t_tail):
+    """One output row into the first or the second metrics pass; the first also keeps the
+    largest magnitude of column ``peak_of`` in ``acc[N_ACC]``."""
+    if second:
+        metrics_pass2(acc, r[0], r[tracked], initial, band)
+    else:
+        metrics_pass1(acc, r[0], r[tracked], r[velocity], r[stop_mode], initial, reference, t_tail)
+        acc[N_ACC] = max(acc[N_ACC], abs(r[peak_of]))
+
+
+@jit
+def _stream_pass(second, p, x0, t_end, dt_out, n_out, rtol, atol, max_step, max_steps, chunk, stats, work, mode, mem,
+                 g, tracked, velocity, stop_mode, peak_of, initial, reference, band, t_tail, acc):
+    """Integrate one variant in pieces of ``CHUNK_ROWS`` output rows (the same steps as one
+    :func:`integrate` call) and feed each row to a metrics pass. A trace that fits in
+    ``chunk`` ends up in it whole, in order."""
+    for j in range(N_STATES):
+        work[0, j] = x0[j]
+    for j in range(mode.shape[0]):
+        mode[j] = 0
+    for j in range(mem.shape[0]):
+        mem[j] = 0.0
+    if not start(work[0], mode, mem, p, g[1]):
+        return STATUS_TOO_MANY_EVENTS
+    record(0.0, work[0], mode, mem, p, chunk, 0)
+    _feed(second, chunk[0], acc, tracked, velocity, stop_mode, peak_of, initial, reference, band, t_tail)
+    rows, base, t, fresh = 1, 1, 0.0, True
+    work[H_ROW, 0] = min(max_step, 1e-7, t_end)
+    while rows < n_out:
+        capacity = min(chunk.shape[0] - base, n_out - rows)
+        status, written, t = advance(p, t, t_end, dt_out, rows, rtol, atol, max_step, max_steps,
+                                     chunk[base : base + capacity], stats, work, mode, mem, g,
+                                     min(CHUNK_ROWS, capacity), fresh)
+        if status != STATUS_OK:
+            return status
+        for j in range(base, base + written):
+            _feed(second, chunk[j], acc, tracked, velocity, stop_mode, peak_of, initial, reference, band, t_tail)
+        rows, base, fresh = rows + written, 0, False
+    return STATUS_OK
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
@@ -288,34 +346,44 @@ def integrate_batch(
     band, tail, metrics, peaks, stats, status,
 ):
     """Run variant ``v`` (row ``p[v]``, start ``x0[v]``, duration ``t_end[v]``) in parallel
-    over the cores, through :func:`integrate` and the metrics function of a single run, and
-    fill ``metrics[v]`` (N_METRICS), ``peaks[v]`` (the largest magnitude of signal column
-    ``peak_of``), ``stats[v]`` (N_STATS) and ``status[v]``. The signal columns ``tracked``,
-    ``velocity`` and ``stop_mode`` feed the metrics (time is column 0)."""
+    over the cores and fill ``metrics[v]`` (N_METRICS, a single run's metrics to the bit),
+    ``peaks[v]`` (the largest magnitude of signal column ``peak_of``), ``stats[v]``
+    (N_STATS) and ``status[v]``. The signal columns ``tracked``, ``velocity`` and
+    ``stop_mode`` feed the metrics (time is column 0). Memory does not grow with the trace
+    length: a variant holds ``CHUNK_ROWS`` rows at a time; a longer run is integrated twice,
+    the second time (the same steps) for the metrics relative to its final value."""
     for v in prange(p.shape[0]):
         n_out = output_rows(t_end[v], dt_out)
-        out = np.full((n_out, N_SIGNALS), np.nan)
+        margin = int(max_step / dt_out) + 2
+        chunk = np.full((min(CHUNK_ROWS + margin, n_out), N_SIGNALS), np.nan)
         work = np.zeros((N_WORK, N_STATES))
         mode = np.zeros(max(N_MODES, 1), dtype=np.int64)
         mem = np.zeros(max(N_MEMORY, 1))
         g = np.zeros((2, max(N_GUARDS, 1)))
-        status[v] = integrate(
-            p[v], x0[v], t_end[v], dt_out, rtol, atol, max_step, max_steps, out, stats[v], work, mode, mem, g
-        )
+        acc = np.zeros(N_ACC + 1)
+        scratch = np.zeros(N_STATS, dtype=np.int64)
+        t_tail = (n_out - 1) * dt_out * (1.0 - tail)
+        metrics_start(acc, reference[v], initial[v])
+        acc[N_ACC] = 0.0
+        status[v] = _stream_pass(False, p[v], x0[v], t_end[v], dt_out, n_out, rtol, atol, max_step, max_steps, chunk,
+                                 stats[v], work, mode, mem, g, tracked, velocity, stop_mode, peak_of, initial[v],
+                                 reference[v], band, t_tail, acc)
+        peaks[v] = acc[N_ACC] if status[v] == STATUS_OK else math.nan
         if status[v] == STATUS_OK:
-            time_s = out[:, 0].copy()
-            signal = out[:, tracked].copy()
-            speed = out[:, velocity].copy()
-            stops = out[:, stop_mode].copy()
-            step_metrics_kernel(time_s, signal, speed, stops, initial[v], reference[v], band, tail, metrics[v])
-            peak = 0.0
-            for row in range(n_out):
-                peak = max(peak, abs(out[row, peak_of]))
-            peaks[v] = peak
+            metrics_middle(acc)
+            if n_out <= chunk.shape[0]:  # the whole trace is in the chunk: no second integration
+                for j in range(n_out):
+                    _feed(True, chunk[j], acc, tracked, velocity, stop_mode, peak_of, initial[v], reference[v], band,
+                          t_tail)
+            else:
+                status[v] = _stream_pass(True, p[v], x0[v], t_end[v], dt_out, n_out, rtol, atol, max_step,
+                                         max_steps, chunk, scratch, work, mode, mem, g, tracked, velocity, stop_mode,
+                                         peak_of, initial[v], reference[v], band, t_tail, acc)
+        if status[v] == STATUS_OK:
+            metrics_finish(acc, initial[v], reference[v], band, metrics[v])
         else:
             for k in range(N_METRICS):
                 metrics[v, k] = math.nan
-            peaks[v] = math.nan
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
@@ -327,7 +395,7 @@ def advance_batch(p, t0, t_end, rtol, atol, max_step, max_steps, out, stats, wor
         for k in range(N_STATS):
             stats[v, k] = 0
         status[v] = advance(p[v], t0, t_end, t_end, 1, rtol, atol, max_step, max_steps, out[v], stats[v], work[v],
-                            mode[v], mem[v], g[v])
+                            mode[v], mem[v], g[v], -1, True)[0]
 
 
 __all__ = ["N_STATS", "N_WORK", "advance", "advance_batch", "integrate", "integrate_batch", "output_rows", "settle_modes", "start"]
