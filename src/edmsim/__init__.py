@@ -8,7 +8,6 @@ True
 
 from __future__ import annotations
 
-from . import batch
 from .analysis.linearize import linearize, predict_limit_cycles, to_nlsys
 from .comparison import Comparison, compare
 from .components.controllers.pid import PIDParams
@@ -66,3 +65,12 @@ __all__ = [
     "to_toml",
 ]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> object:
+    """``edmsim.batch`` on first use (it imports pandas, which ``import edmsim`` need not)."""
+    if name == "batch":
+        import importlib
+
+        return importlib.import_module(".batch", __name__)
+    raise AttributeError(f"module 'edmsim' has no attribute {name!r}")

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from .experiments import Model, simulate
 from .params import ParameterError, SystemParams
 from .result import SimulationResult
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 __all__ = ["Comparison", "compare"]
 
@@ -25,6 +26,8 @@ class Comparison:
     @property
     def metrics(self) -> pd.DataFrame:
         """Every run's metrics, one row per label (units in the column names)."""
+        import pandas as pd
+
         return pd.DataFrame({label: r.metrics for label, r in self.results.items()}).T
 
     def plot(self, *signals: str, window_ms: tuple[float, float] | None = None) -> Any:

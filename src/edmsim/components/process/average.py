@@ -82,7 +82,9 @@ def derivatives(t, x, m, c, p, z, on_workpiece, td, dx):
 
 @jit
 def record(t, x, m, c, p, z, on_workpiece, td, row):
-    gap, td, vg = process_state(x, p, z, on_workpiece)
+    """The process signals; eq. (6) comes from the component's own wire (no second power)."""
+    gap = z - x[W]
+    vg = p[VSHORT] if on_workpiece > 0.5 or gap <= 0.0 else gap_voltage_v(td, p[VMAX], p[VARC], p[TON], p[TOFF])
     row[S_W] = x[W]
     row[S_GAP] = 0.0 if on_workpiece > 0.5 else gap  # on the workpiece (the interpolant can be off by an ulp)
     row[S_TD] = td
