@@ -43,6 +43,7 @@ from ..._jit import jit
 from ...params import ControllerParams, _num, _rule
 from ..base import Component, Input, Signal, State, slots
 from ..nonlinearities import saturation
+from .filters import filtered_difference
 
 if TYPE_CHECKING:  # pragma: no cover
     from ...params import SystemParams
@@ -148,11 +149,10 @@ def derivatives(t, x, m, c, p, e, dx):
 @jit
 def sample(t, x, m, c, p, e):
     """One period: filtered backward difference for the rate, then the inference, held."""
-    ts = p[TSAMP]
-    c[C_DER] = (p[TF] * c[C_DER] + (e - c[C_EPREV])) / (p[TF] + ts)
+    c[C_DER] = filtered_difference(c[C_DER], e, c[C_EPREV], p[TF], p[TSAMP])
     c[C_U] = law(e, c[C_DER], p)
     c[C_EPREV] = e
-    c[C_NEXT] = t + ts
+    c[C_NEXT] = t + p[TSAMP]
 
 
 @jit

@@ -24,6 +24,7 @@ from ..._jit import jit
 from ...params import ControllerParams, _num, _rule
 from ..base import Component, Input, Signal, State, slots
 from ..nonlinearities import saturation
+from .filters import filtered_difference
 
 if TYPE_CHECKING:  # pragma: no cover
     from ...params import SystemParams
@@ -109,13 +110,11 @@ def derivatives(t, x, m, c, p, e, dx):
 @jit
 def sample(t, x, m, c, p, e):
     """One period: filtered backward difference for de/dt, then the law, held."""
-    ts = p[TSAMP]
-    der = (p[TF] * c[C_DER] + (e - c[C_EPREV])) / (p[TF] + ts)
-    c[C_S] = der + p[LAMBDA] * e
+    c[C_DER] = filtered_difference(c[C_DER], e, c[C_EPREV], p[TF], p[TSAMP])
+    c[C_S] = c[C_DER] + p[LAMBDA] * e
     c[C_U] = law(c[C_S], p)
-    c[C_DER] = der
     c[C_EPREV] = e
-    c[C_NEXT] = t + ts
+    c[C_NEXT] = t + p[TSAMP]
 
 
 @jit
