@@ -14,6 +14,7 @@ import pytest
 from click.testing import CliRunner, Result
 
 import edmsim
+from edmsim import lee2016, load_config
 from edmsim.cli import main
 from edmsim.report import findings, format_metric
 
@@ -232,3 +233,45 @@ def test_findings_follow_the_metrics_not_the_paper() -> None:
     ]
     for claim in comparative:
         assert verdicts[claim] == "not reproduced", claim
+
+
+def test_every_output_folder_records_its_parameters_and_origin(tmp_path: Path) -> None:
+    import json
+
+    out = tmp_path / "run"
+    result = CliRunner().invoke(main, ["simulate", "--experiment", "servo", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert load_config(out / "params.toml") == lee2016()
+    doc = json.loads((out / "provenance.json").read_text(encoding="utf-8"))
+    assert {"edmsim", "python", "numpy", "scipy", "numba", "command", "created_utc", "params_sha256"} <= set(doc)
+    assert doc["numba"] == __import__("numba").__version__
+
+
+def test_simulate_into_a_folder_of_other_parameters_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert CliRunner().invoke(main, ["simulate", "--experiment", "servo", "--out", str(out)]).exit_code == 0
+    config = tmp_path / "edited.toml"
+    config.write_text("[controller]\nkp_v_per_m = 3e5\n", encoding="utf-8")
+    result = CliRunner().invoke(main, ["simulate", "--config", str(config), "--experiment", "servo", "--out", str(out)])
+    assert result.exit_code == 1
+    assert "holds results of other parameters" in result.output
+    # the same parameters may add another experiment to the folder
+    assert CliRunner().invoke(main, ["simulate", "--experiment", "open-loop", "--out", str(out)]).exit_code == 0
+
+
+def test_simulate_and_reproduce_have_different_default_folders() -> None:
+    defaults = {name: next(p.default for p in main.commands[name].params if p.name == "out")
+                for name in ("simulate", "reproduce")}
+    assert defaults["simulate"] != defaults["reproduce"]
+
+
+def test_figures_from_edited_parameters_are_not_titled_as_the_papers(tmp_path: Path) -> None:
+    config = tmp_path / "edited.toml"
+    config.write_text("[controller]\nkp_v_per_m = 3e5\n", encoding="utf-8")
+    edited = CliRunner().invoke(main, ["reproduce", "--config", str(config), "--out", str(tmp_path / "edited")])
+    assert edited.exit_code == 0, edited.output
+    report = (tmp_path / "edited" / "report.md").read_text(encoding="utf-8")
+    assert "![Fig. 9:" not in report and "not the lee2016 preset of the paper's Fig. 9" in report
+    figure = edmsim.simulate(load_config(config), "servo").plot()
+    assert "Lee et al." not in figure.get_title() and "edited parameters" in figure.get_title()
+    assert "Figs. 10-11 of Lee et al. 2016" in edmsim.simulate(lee2016(), "servo").plot().get_title()

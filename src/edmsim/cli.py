@@ -22,6 +22,7 @@ from .experiments import simulate as run_experiment
 from .params import ParameterError, SolverParams, SystemParams
 from .plotting import plot_signal, save_figure
 from .presets import PRESETS, get_preset
+from .provenance import check_folder, write_provenance
 from .report import MODELS, build_report, findings, format_metric
 from .result import SimulationError, SimulationResult, output_target, remove_stale_temp_files, write_atomic, write_json
 from .units import display
@@ -101,11 +102,14 @@ def _source_options(command: Callable[..., Any]) -> Callable[..., Any]:
     )(command)
 
 
-def _out_option(command: Callable[..., Any]) -> Callable[..., Any]:
-    return click.option(
-        "--out", type=click.Path(file_okay=False, path_type=Path), default=Path("results"), show_default=True,
-        help="Output directory.",
-    )(command)
+def _out_option(default: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    def add(command: Callable[..., Any]) -> Callable[..., Any]:
+        return click.option(
+            "--out", type=click.Path(file_okay=False, path_type=Path), default=Path(default), show_default=True,
+            help="Output directory (it gets params.toml and provenance.json).",
+        )(command)
+
+    return add
 
 
 def _load(config: Path | None, preset: str | None) -> tuple[SystemParams, str]:
@@ -139,6 +143,15 @@ def _summary(result: SimulationResult) -> str:
     return "\n".join(lines)
 
 
+def _figure_title(fig: _Figure, system: SystemParams) -> str:
+    """The figure's title: the paper's figure number only for the paper's preset."""
+    title = fig.title(system)
+    if system == get_preset("lee2016"):
+        return title
+    number, text = title.split(": ", 1)
+    return f"{text[0].upper()}{text[1:]} (edited parameters, not the lee2016 preset of the paper's {number})"
+
+
 def _plot_figure(fig: _Figure, by_model: dict[str, SimulationResult], system: SystemParams) -> Axes:
     """One paper figure; with a reference, a second panel zooms on the approach to it, and
     with ``zoom_start`` on the start of the run."""
@@ -147,7 +160,7 @@ def _plot_figure(fig: _Figure, by_model: dict[str, SimulationResult], system: Sy
     runs = list(by_model.values())
     if not fig.reference and not fig.zoom_start:
         ax = plot_signal(runs, fig.signal, label=fig.label)
-        ax.set_title(fig.title(system))
+        ax.set_title(_figure_title(fig, system))
         return ax
     reference = EXPERIMENTS[fig.experiment].reference(system) if fig.reference else None
     figure = Figure(figsize=(11.0, 4.4), layout="constrained")
@@ -169,7 +182,7 @@ def _plot_figure(fig: _Figure, by_model: dict[str, SimulationResult], system: Sy
     zoom.get_legend().remove()
     part = f"first {100 * _ZOOM_START:.0f} %" if fig.zoom_start else f"last {100 * (1 - _ZOOM_FROM):.0f} %"
     zoom.set_title(f"zoom: {part} of the run", fontsize="medium")
-    figure.suptitle(fig.title(system))
+    figure.suptitle(_figure_title(fig, system))
     return ax
 
 
@@ -215,7 +228,7 @@ def _run(system: SystemParams, experiment: str, model: Model, solver: SolverPara
 @_source_options
 @click.option("--experiment", type=click.Choice(list(EXPERIMENTS)), default="edm", show_default=True, help="Experiment.")
 @click.option("--model", type=click.Choice(MODELS), default="nonlinear", show_default=True, help="Servo model.")
-@_out_option
+@_out_option("simulation")
 @click.option(
     "--output-interval", type=float, metavar="SECONDS",
     help="Trace row spacing (solver.output_interval_s); the duration must be a whole multiple of it.",
@@ -239,7 +252,10 @@ def simulate(
         except ParameterError as err:
             raise click.UsageError(f"--output-interval {output_interval!r}: {err}") from None
     _clean(out)
+    run_params = system if solver is None else system.with_solver(solver)
+    check_folder(out, run_params)
     result = _run(system, experiment, model, solver)
+    write_provenance(out, run_params)
     stem = f"{experiment}_{model}"
     trace = None
     if not no_trace:
@@ -257,11 +273,12 @@ def simulate(
 
 @main.command()
 @_source_options
-@_out_option
+@_out_option("results")
 def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
     """Run every experiment on both models: the paper's figures, traces, metrics.json and report.md."""
     system, source = _load(config, preset)
     _clean(out)
+    check_folder(out, system)
     results: dict[str, dict[str, SimulationResult]] = {}
     for experiment in EXPERIMENTS:
         results[experiment] = {}
@@ -273,9 +290,10 @@ def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
     captions = {}
     for fig in _FIGURES:
         save_figure(_plot_figure(fig, results[fig.experiment], system), out / fig.filename)
-        captions[fig.title(system)] = fig.filename
+        captions[_figure_title(fig, system)] = fig.filename
     write_json(out / "metrics.json", {e: {m: r.metrics for m, r in by.items()} for e, by in results.items()})
     _write_text(out / "report.md", build_report(results, source, captions))
+    write_provenance(out, system)
     for finding in findings(results):
         click.echo(f"{finding.verdict:<15} {finding.claim}")
     click.echo(f"Wrote {len(_FIGURES)} figures, {sum(map(len, results.values()))} traces, metrics.json and report.md to {out}.")
@@ -297,7 +315,10 @@ def sweep(spec: Path, out: Path, scheduler: str | None, connect_timeout: float, 
     """Run a parameter sweep from a TOML spec: chunked, resumable, local or on Dask."""
     from .sweep import figure_path, run_sweep
 
+    from .sweep import load_sweep_spec
+
     run_sweep(spec, out, scheduler=scheduler, progress=progress, connect_timeout=connect_timeout)
+    write_provenance(out, load_sweep_spec(spec).base)
     figure = figure_path(out)
     click.echo(f"Wrote metrics.parquet, metrics.nc{f' and {figure.name}' if figure else ''} to {out}.")
 
@@ -312,6 +333,7 @@ def tune(spec: Path, out: Path, scheduler: str | None, progress: bool) -> None:
     from .analysis.tune import run_tune
 
     result = run_tune(spec, out, scheduler=scheduler, progress=progress)
+    write_provenance(out, result.spec.base)
     if not result.feasible:
         click.echo(f"No candidate of {len(result.history)} met the constraints (no short circuit, no limit cycle, "
                    "no hunting, the voltage limit): best.toml holds the start. Widen the ranges or raise the budget.")
@@ -335,4 +357,5 @@ def compare(config: Path | None, preset: str | None, out: Path, generations: int
 
     system, source = _load(config, preset)
     run_compare(system, out, source, generations=generations, population=population, seed=seed)
+    write_provenance(out, system)
     click.echo(f"Wrote compare.md, compare.json, compare_servo.png, compare_edm.png and tuned/*.toml to {out}.")

@@ -118,9 +118,12 @@ def plot_signals(
 
 def plot_tracked(results: Sequence[SimulationResult], ax: Axes | None = None, **kwargs: Any) -> Axes:
     """The experiment's tracked signal (speed, position or gap) with its reference."""
-    spec = results[0].experiment
-    ax = plot_signal(results, spec.tracked, ax, reference=spec.reference(results[0].params), **kwargs)
-    ax.set_title(f"{spec.title}\n({spec.figure} of Lee et al. 2016)")
+    from .presets import lee2016
+
+    spec, first = results[0].experiment, results[0]
+    ax = plot_signal(results, spec.tracked, ax, reference=spec.reference(first.params), **kwargs)
+    paper = all(r.params == lee2016().model(r.model) for r in results)  # type: ignore[arg-type]
+    ax.set_title(f"{spec.title}\n({spec.figure} of Lee et al. 2016)" if paper else f"{spec.title}\n(edited parameters)")
     return ax
 
 
