@@ -275,3 +275,13 @@ def test_figures_from_edited_parameters_are_not_titled_as_the_papers(tmp_path: P
     figure = edmsim.simulate(load_config(config), "servo").plot()
     assert "Lee et al." not in figure.get_title() and "edited parameters" in figure.get_title()
     assert "Figs. 10-11 of Lee et al. 2016" in edmsim.simulate(lee2016(), "servo").plot().get_title()
+
+
+@pytest.mark.parametrize(("duration_s", "moving"), [(0.5, True), (1.0, False)])
+def test_the_report_says_when_a_steady_state_error_is_not_of_a_steady_state(duration_s: float, moving: bool) -> None:
+    """At 0.5 s the nonlinear servo's motor still creeps; it sticks (exactly zero speed) at
+    0.568 s, so a 1 s run ends in a true steady state."""
+    params = lee2016().with_values({"experiment.servo_duration_s": duration_s})
+    results = {e: {m: edmsim.simulate(params, e, m) for m in ("linear", "nonlinear")} for e in edmsim.EXPERIMENTS}
+    finding = next(f for f in findings(results) if f.claim.startswith("Servo (Figs. 10-11), nonlinear model: a steady"))
+    assert ("not of a steady state" in finding.evidence) is moving

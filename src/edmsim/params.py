@@ -169,7 +169,9 @@ class DeadZoneParams(_Block):
 
 @dataclass(frozen=True, kw_only=True)
 class SaturationParams(_Block):
-    """Amplifier output voltage limit; the PID output and anti-windup use the same limit."""
+    """Amplifier output voltage limit; the controllers limit their output to it, and the PID's
+    conditional clamping holds the integrator while the output is limited and the error
+    would push it further."""
 
     section: ClassVar[str] = "saturation"
     enabled: bool = True

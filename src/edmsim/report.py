@@ -143,10 +143,14 @@ def _servo(results: Results) -> list[Finding]:
     nl_err, nl_frac, nl_text = _steady_state(results, "servo", "nonlinear")
     has_error = nl_frac > STEADY_STATE_TOLERANCE
     larger = nl_err > lin_err * (1.0 + SAME_TOLERANCE)
+    run = results["servo"]["nonlinear"]
+    speed = float(run["motor_speed_rad_s"][-1])
+    moving = (f"; the motor still turns at {speed:.3g} rad/s at the end ({1e3 * run.time_s[-1]:.4g} ms), so this "
+              "is the error at the end of the run, not of a steady state") if speed != 0.0 else ""
     error = Finding(
         "Servo (Figs. 10-11), nonlinear model: a steady-state error.",
         "reproduced" if has_error and larger else "partly" if has_error else "not reproduced",
-        f"steady-state error {nl_text} vs {lin_text}, ratio {_fmt_ratio(_ratio(lin_err, nl_err))}; {tol}.",
+        f"steady-state error {nl_text} vs {lin_text}, ratio {_fmt_ratio(_ratio(lin_err, nl_err))}; {tol}{moving}.",
     )
     return [linear, slower, error]
 

@@ -62,12 +62,16 @@ EDM process (eqs. 5-7)
     steps the measured voltage and kicks the derivative term.
 Solver
     rtol 1e-8, atol 1e-9 (relative to the state scales): chosen; on the 0.2 s closed-loop
-    servo it costs about 10 % more than 1e-6 and is 20 times more accurate, more accurate
-    than SciPy's LSODA at 1e-6 (benchmarks/bench_peers.py).
+    servo it costs about 10 % more than 1e-6, and its largest electrode-position error
+    against a tight reference is 0.013 nm against 0.015 nm at 1e-6 (the error near located
+    switches dominates there), 0.050 nm for SciPy's LSODA at 1e-6 (benchmarks/bench_peers.py).
 Experiments (section 3)
     start at 280 um: paper. Servo target 21.13 um: paper (the reference gap). Open-loop
-    step 12 V: chosen, half the supply. Durations 0.1 s (open loop) and 0.5 s: chosen, long
-    enough to settle. Output every 20 us: chosen, fine enough for every metric.
+    step 12 V: chosen, half the supply. Durations 0.1 s (open loop) and 0.5 s: chosen; the
+    linear runs settle well within them, the nonlinear servo does not: at 0.5 s its motor
+    still creeps at 0.21 rad/s (3.06 um from the target) and it sticks only at 0.568 s, 3.00 um
+    from the target, so its "steady-state error" is the error at the end of the run, not of a
+    steady state. Output every 20 us: chosen, fine enough for every metric.
 """
 
 from __future__ import annotations
