@@ -285,3 +285,12 @@ def test_the_report_says_when_a_steady_state_error_is_not_of_a_steady_state(dura
     results = {e: {m: edmsim.simulate(params, e, m) for m in ("linear", "nonlinear")} for e in edmsim.EXPERIMENTS}
     finding = next(f for f in findings(results) if f.claim.startswith("Servo (Figs. 10-11), nonlinear model: a steady"))
     assert ("not of a steady state" in finding.evidence) is moving
+
+
+def test_version_follows_the_changelog() -> None:
+    """``edmsim --version`` prints the package version, the newest entry of CHANGELOG.md."""
+    changelog = (Path(__file__).resolve().parents[1] / "CHANGELOG.md").read_text(encoding="utf-8")
+    newest = changelog.split("\n## [", 1)[1].split("]", 1)[0]
+    result = CliRunner().invoke(main, ["--version"])
+    assert result.exit_code == 0 and result.output.strip().endswith(newest)
+    assert edmsim.__version__ == newest

@@ -8,6 +8,9 @@ True
 
 from __future__ import annotations
 
+from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
+from importlib.metadata import version as _version
+
 from .analysis.linearize import linearize, predict_limit_cycles, to_nlsys
 from .comparison import Comparison, compare
 from .components.controllers.pid import PIDParams
@@ -64,7 +67,10 @@ __all__ = [
     "simulate",
     "to_toml",
 ]
-__version__ = "0.1.0"
+try:
+    __version__ = _version("edmsim")
+except _PackageNotFoundError:  # pragma: no cover - running from a source tree that is not installed
+    __version__ = "unknown"
 
 
 def __getattr__(name: str) -> object:
