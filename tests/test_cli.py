@@ -294,3 +294,34 @@ def test_version_follows_the_changelog() -> None:
     result = CliRunner().invoke(main, ["--version"])
     assert result.exit_code == 0 and result.output.strip().endswith(newest)
     assert edmsim.__version__ == newest
+
+
+def test_output_interval_is_checked_against_the_run_it_is_for(tmp_path: Path) -> None:
+    """0.0625 s divides the 0.5 s servo run (8 rows) but not the 0.1 s open loop, which this run is not."""
+    ok = CliRunner().invoke(main, ["simulate", "--experiment", "servo", "--output-interval", "0.0625",
+                                   "--out", str(tmp_path / "ok")])
+    assert ok.exit_code == 0, ok.output
+    bad = CliRunner().invoke(main, ["simulate", "--experiment", "servo", "--output-interval", "3e-5",
+                                    "--out", str(tmp_path / "bad")])
+    assert bad.exit_code == 2 and "experiment.servo_duration_s = 0.5" in bad.output
+
+
+def test_changing_the_controller_kind_in_an_edited_file_says_what_to_remove(tmp_path: Path) -> None:
+    config = tmp_path / "my.toml"
+    text = CliRunner().invoke(main, ["params"]).output.replace('kind = "pid"', 'kind = "sliding_mode"')
+    config.write_text(text, encoding="utf-8")
+    result = CliRunner().invoke(main, ["simulate", "--config", str(config), "--out", str(tmp_path / "o")])
+    assert result.exit_code == 1
+    assert "with kind = 'sliding_mode'" in result.output and "remove the other kind's keys" in result.output
+
+
+def test_an_output_folder_that_is_not_a_folder_is_one_sentence(tmp_path: Path) -> None:
+    """A FIFO (like a device node such as /dev/full) passes click's path check but is no folder."""
+    import os
+    import stat
+
+    blocker = tmp_path / "fifo"
+    os.mkfifo(blocker)
+    result = CliRunner().invoke(main, ["simulate", "--experiment", "servo", "--no-trace", "--out", str(blocker)])
+    assert result.exit_code == 1 and "it exists and is not a folder" in result.output
+    assert stat.S_ISFIFO(blocker.stat().st_mode)  # left as it was

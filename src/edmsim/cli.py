@@ -18,6 +18,7 @@ import numpy as np
 
 from .config import load_config, to_toml
 from .experiments import EXPERIMENTS, Model
+from .experiments import check_solver
 from .experiments import simulate as run_experiment
 from .params import ParameterError, SolverParams, SystemParams
 from .plotting import plot_signal, save_figure
@@ -87,6 +88,8 @@ class _Group(click.Group):
             raise
         except (ParameterError, SimulationError) as err:
             raise click.ClickException(str(err)) from None
+        except (FileExistsError, NotADirectoryError) as err:
+            raise click.ClickException(f"cannot write into {err.filename}: it exists and is not a folder.") from None
         except OSError as err:
             raise click.ClickException(f"cannot write {err.filename or 'the output'}: {err.strerror}.") from None
 
@@ -248,14 +251,13 @@ def simulate(
     if output_interval is not None:
         try:
             solver = system.solver.replace(output_interval_s=output_interval)
-            system.with_solver(solver)
+            check_solver(system, experiment, solver)
         except ParameterError as err:
             raise click.UsageError(f"--output-interval {output_interval!r}: {err}") from None
     _clean(out)
-    run_params = system if solver is None else system.with_solver(solver)
-    check_folder(out, run_params)
+    check_folder(out, system)  # the parameter file's values; an --output-interval is in provenance.json's command
     result = _run(system, experiment, model, solver)
-    write_provenance(out, run_params)
+    write_provenance(out, system)
     stem = f"{experiment}_{model}"
     trace = None
     if not no_trace:

@@ -58,8 +58,12 @@ def parse_config(doc: dict[str, Any], source: str = "config") -> SystemParams:
             raise ParameterError(f"{source}: {err}") from None
         for key in values:
             if key not in names:
+                kind = values.get("kind") if section == "controller" else None
+                which = f" with kind = {kind!r}" if kind is not None else ""
+                hint = " (a new kind starts from its own defaults: remove the other kind's keys)" if which else ""
                 raise ParameterError(
-                    f"{source}: unknown key '{section}.{key}'; allowed keys in [{section}] are {', '.join(sorted(names))}."
+                    f"{source}: unknown key '{section}.{key}'; allowed keys in [{section}]{which} are "
+                    f"{', '.join(sorted(names))}{hint}."
                 )
         try:
             blocks[section] = base.replace_block(section, values)

@@ -141,6 +141,23 @@ def experiment_spec(experiment: str) -> Experiment:
     return EXPERIMENTS[experiment]
 
 
+def check_solver(params: SystemParams, experiment: str, solver: SolverParams) -> None:
+    """A one-run ``solver`` override: a :class:`SolverParams` whose output interval divides
+    this experiment's duration into 1 to 10 million rows (the rule a parameter file obeys
+    for every experiment)."""
+    if not isinstance(solver, SolverParams):
+        raise ParameterError(f"solver = {solver!r} has the wrong type: expected a SolverParams, e.g. params.solver.replace(...).")
+    spec = experiment_spec(experiment)
+    duration, interval = spec.duration_s(params), solver.output_interval_s
+    rows = duration / interval
+    if rows < 1.0 or abs(rows - round(rows)) > 1e-6 * rows or rows > 1e7:
+        field = {"open-loop": "open_loop_duration_s", "servo": "servo_duration_s", "edm": "edm_duration_s"}[experiment]
+        raise ParameterError(
+            f"solver.output_interval_s = {interval!r} is not allowed with experiment.{field} = {duration!r}: the "
+            "duration must be a whole multiple of the output interval, with 1 to 10 million rows."
+        )
+
+
 @cache
 def system_for(experiment: str, controller: str = "pid") -> System:
     """The compiled system of ``experiment`` with a controller of kind ``controller`` (one
@@ -169,9 +186,9 @@ def simulate(
         raise ParameterError(f"params = {params!r} has the wrong type: expected a SystemParams, e.g. edmsim.lee2016().")
     if not isinstance(experiment, str):
         raise ParameterError(f"experiment = {experiment!r} has the wrong type: expected a name such as 'edm'.")
-    if solver is not None:
-        params.with_solver(solver)  # the same checks as a [solver] block in the parameters
     spec = experiment_spec(experiment)
+    if solver is not None:
+        check_solver(params, experiment, solver)
     run_params = params.model(model)
     solver = solver or run_params.solver
     system = system_for(experiment, run_params.controller.kind)

@@ -263,14 +263,20 @@ class System:
         work[mod.H_ROW, 0] = min(args[2], 1e-7, duration_s)
         rows, t, fresh, n_out = 1, 0.0, True, out.shape[0]
         piece = max(4096, n_out // 200)
-        with tqdm(total=duration_s, unit="s", unit_scale=True, desc="simulated", delay=2.0, leave=False) as bar:
+        bar = None  # started after the first piece, so that compiling the kernel is not counted
+        try:
             while rows < n_out:
                 status, written, t_new = mod.advance(p, t, duration_s, dt, rows, *args, out[rows:], stats, work, mode,
                                                      mem, g, piece, fresh)
                 if status != S.STATUS_OK:
                     return int(status)
+                if bar is None:
+                    bar = tqdm(total=duration_s, unit="s", unit_scale=True, desc="simulated", delay=2.0, leave=False)
                 bar.update(t_new - t)
                 rows, t, fresh = rows + written, t_new, False
+        finally:
+            if bar is not None:
+                bar.close()
         return S.STATUS_OK
 
     # --- the generated module ---------------------------------------------------------------------
