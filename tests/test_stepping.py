@@ -140,3 +140,15 @@ def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_s
             assert np.array_equal(obs[k], expected_obs) and rewards[k] == expected_reward
             ended[k] = done
     assert vector.observation_space.shape == (3, 3) and vector.action_space.shape == (3, 1)
+
+
+def test_the_environment_is_registered_with_gymnasium() -> None:
+    import gymnasium as gym
+
+    from edmsim.envs import ENV_ID
+
+    env = gym.make(ENV_ID, target_depth_m=0.2e-6, time_limit_s=0.05)
+    assert env.spec is not None and env.spec.id == ENV_ID
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)

@@ -11,6 +11,9 @@ nonlinear EDM servo every control period, to machine down to a target depth.
 * ``randomize``: relative uniform scatter of plant parameters drawn per episode from the
   environment's seeded generator, e.g. ``{"friction.coulomb_torque_nm": 0.3}``.
 
+``gymnasium.make("edmsim/EDMGap-v0", target_depth_m=...)`` builds it once ``edmsim.envs``
+is imported.
+
 :class:`EDMGapVectorEnv` steps ``num_envs`` copies in one compiled parallel call.
 """
 
@@ -29,7 +32,10 @@ from .result import SimulationError
 from .solver import status as S
 from .stepping import Stepper, stepping_system
 
-__all__ = ["EDMGapEnv", "EDMGapVectorEnv"]
+__all__ = ["ENV_ID", "EDMGapEnv", "EDMGapVectorEnv"]
+
+ENV_ID = "edmsim/EDMGap-v0"
+"""``gymnasium.make(ENV_ID, **kwargs)`` builds :class:`EDMGapEnv` (registered on import)."""
 
 _OBSERVED = ("measured_gap_voltage_v", "electrode_position_m", "electrode_velocity_m_s")
 
@@ -202,3 +208,7 @@ class EDMGapVectorEnv(VectorEnv):
         truncated = running & ~terminated & (self._time >= self.env.time_limit_s * (1 - 1e-12))
         self._done = terminated | truncated
         return self._observations(), rewards, terminated, truncated, {}
+
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="edmsim.envs:EDMGapEnv")
