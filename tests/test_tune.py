@@ -134,7 +134,7 @@ def test_run_tune_writes_a_config_that_simulate_accepts(tmp_path: Path) -> None:
     ("change", "message"),
     [
         ({"objective": {"speed": 1.0}}, r"objective\.speed is unknown: choose from itae"),
-        ({"parameters": {"controller.kp_v_per_m": {"low": 1e6, "high": 1e5}}}, r"low = 1000000\.0, high = 100000\.0"),
+        ({"parameters": {"controller.kp_v_per_m": {"low": 1e6, "high": 1e5}}}, r"controller\.kp_v_per_m\.high = 100000\.0 is not allowed: it must be > low \(1000000\.0\)"),
         ({"parameters": {"controller.boundary_layer_m_per_s": {"low": 1e-3, "high": 1e-2}}},
          r"is not a parameter of the 'pid' controller"),
         ({"parameters": {}}, r"\[parameters\] is empty"),

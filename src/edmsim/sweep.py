@@ -430,7 +430,7 @@ def _check_grid_size(parameters: dict[str, Any]) -> None:
         )
 
 
-def _parse_parameter(path: str, entry: Any, method: str) -> Parameter:
+def parse_parameter(path: str, entry: Any, method: str) -> Parameter:
     """One ``[parameters]`` entry as a :class:`GridAxis`, :class:`Uniform` or :class:`Normal`."""
     if not isinstance(entry, dict):
         raise ParameterError(
@@ -532,7 +532,7 @@ def parse_sweep_spec(doc: dict[str, Any], source: str = "sweep spec", root: Path
             model=sweep.get("model", "nonlinear"),
             base=_base(sweep, overrides, Path(root)),
             method=method,
-            parameters=tuple(_parse_parameter(path, entry, method) for path, entry in parameters.items()),
+            parameters=tuple(parse_parameter(path, entry, method) for path, entry in parameters.items()),
             samples=sweep.get("samples"),
             seed=sweep.get("seed"),
             chunk_size=sweep.get("chunk_size", 500),

@@ -129,7 +129,7 @@ def to_nlsys(params: SystemParams, *, smoothing_rad_s: float = 1e-2) -> Any:
     stribeck = fr.enabled and fr.stiction_enabled and fr.stribeck_enabled
 
     def friction(w: float) -> float:
-        level = tc + (ts - tc) * math.exp(-((w / fr.stribeck_velocity_rad_s) ** 2)) if stribeck else ts if fr.enabled and not fr.stiction_enabled else tc
+        level = tc + (ts - tc) * math.exp(-((w / fr.stribeck_velocity_rad_s) ** 2)) if stribeck else tc
         return level * math.tanh(w / smoothing_rad_s)
 
     def updfcn(t: float, x: np.ndarray, u: np.ndarray, params_: dict | None = None) -> np.ndarray:

@@ -38,6 +38,7 @@ from ..experiments import experiment_spec, simulate
 from ..params import ParameterError, SystemParams, block_fields
 from ..presets import get_preset
 from ..result import SimulationResult, write_atomic, write_json
+from ..sweep import parse_parameter
 
 __all__ = ["OBJECTIVES", "Bound", "TuneSpec", "TuneResult", "parse_tune_spec", "load_tune_spec", "tune", "run_tune"]
 
@@ -265,16 +266,8 @@ def _bound(path: str, entry: Any, base: SystemParams) -> Bound:
             f"parameters.{path} is not a parameter of the {base.controller.kind!r} controller: set [tune] controller "
             "or pick one of its fields."
         )
-    if not isinstance(entry, dict) or set(entry) - {"low", "high", "scale"} or not {"low", "high"} <= set(entry):
-        raise ParameterError(f"parameters.{path} = {entry!r} is not allowed: give {{ low = .., high = .. }} (optionally scale = 'log').")
-    low, high = _number(f"parameters.{path}.low", entry["low"]), _number(f"parameters.{path}.high", entry["high"])
-    scale = entry.get("scale", "linear")
-    if scale not in ("linear", "log"):
-        raise ParameterError(f"parameters.{path}.scale = {scale!r} is not allowed: choose 'linear' or 'log'.")
-    if high <= low or (scale == "log" and low <= 0):
-        raise ParameterError(f"parameters.{path}: low = {low!r}, high = {high!r} are not allowed: it needs low < high"
-                             f"{' and low > 0 on a log scale' if scale == 'log' else ''}.")
-    return Bound(path, low, high, scale == "log")
+    r = parse_parameter(path, entry, "lhs")  # the sweep's { low, high [, scale] } range, with its checks
+    return Bound(path, r.low, r.high, r.log)
 
 
 def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path | str = ".") -> TuneSpec:
