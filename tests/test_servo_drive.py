@@ -11,7 +11,10 @@ from _support import column, run
 
 import edmsim
 from edmsim import SystemParams
-from edmsim.components.servo_drive import BL_NEG, BL_POS, input_range_v, motor_voltage, pack
+from edmsim.components.servo_drive import (
+    AMP_DEAD, AMP_LINEAR, AMP_NEG, AMP_POS, AMP_RAIL_NEG, AMP_RAIL_POS, BL_NEG, BL_POS, amplifier_across,
+    amplifier_region, input_range_v, motor_voltage, pack,
+)
 from edmsim.experiments import system_for
 
 STEP_VOLTAGE = "voltage_step.open_loop_voltage_v"
@@ -43,6 +46,38 @@ def test_controllers_limit_the_command_at_the_input_range_and_the_motor_gets_the
         result = edmsim.simulate(preset.with_values({"controller.kind": kind, **gains}), "servo", "nonlinear")
         assert np.max(np.abs(result["voltage_cmd_v"])) <= 24.3 * (1 + 1e-12), kind
         assert np.max(np.abs(result["motor_voltage_v"])) == pytest.approx(24.0, abs=1e-12), kind
+
+
+@pytest.mark.parametrize("dead_band", [True, False])
+@pytest.mark.parametrize("rail", [True, False])
+def test_amplifier_regions_follow_each_other_along_the_command(preset: SystemParams, dead_band: bool,
+                                                               rail: bool) -> None:
+    """Sweeping the command from -30 V to +30 V crosses the regions in order (rail -, flank -,
+    dead band, flank +, rail +, the absent ones left out), and each crossing's neighbour is the
+    region the command enters."""
+    p = np.array(pack(preset.with_values({"dead_zone.enabled": dead_band, "saturation.enabled": rail})))
+    commands = np.linspace(-30.0, 30.0, 6001)
+    regions = [amplifier_region(u, p) for u in commands]
+    visited = [r for i, r in enumerate(regions) if i == 0 or r != regions[i - 1]]
+    expected = [AMP_RAIL_NEG, AMP_NEG, AMP_DEAD, AMP_POS, AMP_RAIL_POS] if dead_band else [
+        AMP_RAIL_NEG, AMP_LINEAR, AMP_RAIL_POS]
+    assert visited == [r for r in expected if rail or r not in (AMP_RAIL_NEG, AMP_RAIL_POS)]
+    for i in range(1, len(commands)):
+        if regions[i] != regions[i - 1]:  # the first command past an edge, upwards and downwards
+            assert amplifier_across(regions[i - 1], commands[i], p) == regions[i]
+            assert amplifier_across(regions[i], commands[i - 1], p) == regions[i - 1]
+
+
+def test_amplifier_mode_holds_the_static_law_at_every_sample(preset: SystemParams) -> None:
+    """With the dead band's and the rail's edges as mode changes, the terminal voltage that
+    drives the motor is still ``v = sat(dz(u))`` at every output row of the nonlinear EDM run,
+    which enters and leaves the dead band many times."""
+    result = edmsim.simulate(preset.with_values({"process.model": "pulse", "experiment.edm_duration_s": 0.05}), "edm")
+    p = np.array(pack(preset))
+    expected = np.array([motor_voltage(u, p) for u in result["voltage_cmd_v"]])
+    assert np.max(np.abs(result["motor_voltage_v"] - expected)) < 1e-9
+    changes = np.count_nonzero(np.diff(result["amplifier_mode"]))
+    assert changes > 20  # the check is not vacuous: the command crosses the dead band's edges
 
 
 def _rigid_vertical(preset: SystemParams, **changes: float) -> SystemParams:

@@ -75,6 +75,28 @@ def test_each_component_writes_all_of_its_slots_and_nothing_else(experiment: str
 
 
 @pytest.mark.parametrize("experiment", list(EXPERIMENTS))
+def test_no_derivative_reads_a_quadrature(experiment: str) -> None:
+    """A state declared a quadrature (an energy account, left out of the stiff solver's
+    Jacobian) changes no derivative, guard or wire when it is changed, whatever its value."""
+    system, x, mode, mem, p = _state_in_motion(experiment)
+    quadratures = [j for j, s in enumerate(s for c in system.components for s in c.states) if s.quadrature]
+    assert quadratures  # the servo drive's energy accounts
+    mod = system.module
+    dx, g = np.zeros(system.n_states), np.zeros(max(system.n_guards, 1))
+    mod.rhs(0.03, x, mode, mem, p, dx)
+    mod.guards(0.03, x, mode, mem, p, g)
+    wires = mod._wires(0.03, x, mode, mem, p)
+    for j in quadratures:
+        shifted = x.copy()
+        shifted[j] = 1e3 * (1.0 + abs(x[j]))
+        dx2, g2 = np.zeros_like(dx), np.zeros_like(g)
+        mod.rhs(0.03, shifted, mode, mem, p, dx2)
+        mod.guards(0.03, shifted, mode, mem, p, g2)
+        assert np.array_equal(dx, dx2) and np.array_equal(g, g2), system.state_names[j]
+        assert mod._wires(0.03, shifted, mode, mem, p) == wires, system.state_names[j]
+
+
+@pytest.mark.parametrize("experiment", list(EXPERIMENTS))
 def test_the_system_functions_fill_every_slot(experiment: str) -> None:
     system, x, mode, mem, p = _state_in_motion(experiment)
     dx, g = np.full(system.n_states, np.nan), np.full(system.n_guards, np.nan)

@@ -240,7 +240,7 @@ class System:
         mod = self.module
         x0 = self.initial_state(p) if x0 is None else np.asarray(x0, dtype=float)
         dt = solver.output_interval_s
-        out = np.full((mod.output_rows(duration_s, dt), self.n_signals), np.nan)
+        out = np.empty((mod.output_rows(duration_s, dt), self.n_signals))  # the kernel writes every row (NaN if failed)
         stats = np.zeros(S.N_STATS, dtype=np.int64)
         work = np.zeros((mod.N_WORK, self.n_states))
         mode, mem = np.zeros(max(self.n_modes, 1), np.int64), np.zeros(max(self.n_memory, 1))
@@ -261,6 +261,7 @@ class System:
         mod = self.module
         work[0] = x0
         if not mod.start(work[0], mode, mem, p, g[1]):
+            out[:] = np.nan
             return S.STATUS_TOO_MANY_EVENTS
         mod.record(0.0, work[0], mode, mem, p, out, 0)
         mod.fresh_solver(work, min(args[2], 1e-7, duration_s))
@@ -371,6 +372,9 @@ def _generate(system: System) -> str:
         f"N_GUARDS = {system.n_guards}",
         f"N_SIGNALS = {system.n_signals}",
         f"N_PARAMS = {system.n_params}",
+        f"GUARD_KINK = ({''.join(f'{int(g.kink)}, ' for g in system.guard_list) or '0,'})",
+        f"QUADRATURE = ({''.join(f'{int(s.quadrature)}, ' for c in comps for s in c.states) or '0,'})",
+        f"N_QUADRATURES = {sum(s.quadrature for c in comps for s in c.states)}",
         "",
     ]
     for c in comps:

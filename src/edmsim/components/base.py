@@ -42,11 +42,14 @@ __all__ = ["State", "Mode", "Guard", "Signal", "Input", "Component", "slots"]
 
 @dataclass(frozen=True)
 class State:
-    """A continuous state: SI name with its unit, and the scale of its absolute tolerance."""
+    """A continuous state: SI name with its unit, and the scale of its absolute tolerance.
+    ``quadrature``: an integral that no derivative reads (an energy account), so that the
+    stiff solver's Jacobian leaves its column out (as CVODES treats quadrature variables)."""
 
     name: str
     description: str
     scale: float = 1.0
+    quadrature: bool = False
 
 
 @dataclass(frozen=True)
@@ -60,11 +63,15 @@ class Mode:
 @dataclass(frozen=True)
 class Guard:
     """A switching function. ``same_surface``: after its switch the state sits on the same
-    surface (a backlash flank, the integrator clamp), so it reads 0 there within rounding."""
+    surface (a backlash flank, the integrator clamp), so it reads 0 there within rounding.
+    ``kink``: the right-hand side is continuous across it (only its slope jumps, as at the
+    dead band's edge), so a switch late by dt changes the state by O(dt^2) only, and the
+    first true step that crosses it ends the search for its instant."""
 
     name: str
     description: str
     same_surface: bool = False
+    kink: bool = False
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,10 @@ sticks, so their dynamics are one component; the static laws it uses (dead zone,
 saturation, friction curve) are the functions of :mod:`edmsim.components.nonlinearities`.
 
 Every jump of the dynamics is a mode change: the slip direction or the stuck state, the
-backlash gap or a contact side, the electrode free or on the workpiece. Electrode position
+backlash gap or a contact side, the electrode free or on the workpiece; so is every kink of
+the amplifier (the command entering or leaving the dead band or the rail), so that no step
+straddles one (a kink there cost the pulse-level runs a third of their steps in rejections).
+Electrode position
 ``z = z0 - (p / 2 pi) theta_screw``: positive rotation feeds towards the workpiece.
 
 With the drive voltage ``v`` (the command saturated, then through the dead band), the
@@ -75,11 +78,11 @@ STATES = (
     State("motor_angle_rad", "motor angle"),
     State("screw_speed_rad_s", "lead-screw speed"),
     State("screw_angle_rad", "lead-screw angle"),
-    State("electrical_energy_j", "electrical input energy"),
-    State("copper_loss_j", "copper loss"),
-    State("friction_loss_j", "friction loss (motor and screw, viscous and dry)"),
-    State("contact_loss_j", "backlash contact damping loss"),
-    State("impact_loss_j", "energy removed by velocity resets (end-stop impact, sticking)"),
+    State("electrical_energy_j", "electrical input energy", quadrature=True),
+    State("copper_loss_j", "copper loss", quadrature=True),
+    State("friction_loss_j", "friction loss (motor and screw, viscous and dry)", quadrature=True),
+    State("contact_loss_j", "backlash contact damping loss", quadrature=True),
+    State("impact_loss_j", "energy removed by velocity resets (end-stop impact, sticking)", quadrature=True),
 )
 I, WM, THM, WS, THS, EIN, ECU, EFR, ECT, EIMP = slots(STATES, *(s.name for s in STATES))  # noqa: E741 - armature current
 
@@ -88,11 +91,13 @@ MODES = (
     Mode("backlash", ("rigid", "gap", "contact +", "contact -")),
     Mode("stop", ("no workpiece", "gap open", "on the workpiece")),
     Mode("guideway", ("free", "sliding +", "sliding -", "stuck")),
+    Mode("amplifier", ("linear", "dead band", "linear +", "linear -", "rail +", "rail -")),
 )
-M_FRICTION, M_BACKLASH, M_STOP, M_GUIDE = slots(MODES, "friction", "backlash", "stop", "guideway")
+M_FRICTION, M_BACKLASH, M_STOP, M_GUIDE, M_AMP = slots(MODES, "friction", "backlash", "stop", "guideway", "amplifier")
 FR_FREE, FR_POS, FR_NEG, FR_STUCK = 0, 1, 2, 3
 BL_RIGID, BL_GAP, BL_POS, BL_NEG = 0, 1, 2, 3
 ST_NONE, ST_FREE, ST_BLOCKED = 0, 1, 2
+AMP_LINEAR, AMP_DEAD, AMP_POS, AMP_NEG, AMP_RAIL_POS, AMP_RAIL_NEG = 0, 1, 2, 3, 4, 5
 
 GUARDS = (
     Guard("friction", "slip speed (sliding) or breakaway margin (stuck)"),
@@ -100,10 +105,12 @@ GUARDS = (
     Guard("backlash_neg", "negative flank of the backlash gap", same_surface=True),
     Guard("stop", "gap (free) or pushing force (on the workpiece)"),
     Guard("guideway", "screw slip speed (sliding) or guideway breakaway margin (stuck)"),
+    Guard("amplifier", "distance of the command to the edges of its amplifier region (dead band, rail)",
+          same_surface=True, kink=True),
 )
 N_GUARDS = len(GUARDS)
-G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_STOP, G_GUIDE = slots(
-    GUARDS, "friction", "backlash_pos", "backlash_neg", "stop", "guideway"
+G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_STOP, G_GUIDE, G_AMP = slots(
+    GUARDS, "friction", "backlash_pos", "backlash_neg", "stop", "guideway", "amplifier"
 )
 
 SIGNALS = (
@@ -128,10 +135,11 @@ SIGNALS = (
     Signal("backlash_mode", "0 rigid, 1 gap, 2 contact +, 3 contact -"),
     Signal("stop_mode", "0 no workpiece, 1 gap open, 2 on the workpiece"),
     Signal("guideway_mode", "0 free, 1 sliding +, 2 sliding -, 3 stuck"),
+    Signal("amplifier_mode", "0 linear, 1 dead band, 2 linear +, 3 linear -, 4 rail +, 5 rail -"),
 )
 (
     S_UCMD, S_UMOT, S_I, S_WM, S_THM, S_WS, S_Z, S_VZ, S_EIN, S_ECU, S_EFR, S_ECT, S_EIMP, S_EKIN, S_EMAG, S_EEL,
-    S_EPOT, S_FMODE, S_BMODE, S_SMODE, S_GMODE,
+    S_EPOT, S_FMODE, S_BMODE, S_SMODE, S_GMODE, S_AMODE,
 ) = slots(SIGNALS, *(s.name for s in SIGNALS))
 
 
@@ -189,6 +197,83 @@ def motor_voltage(u_cmd, p):
     terminals, ``v = sat(dz(u))``."""
     v = dead_zone(u_cmd, p[DZ]) if p[DZ_ON] > 0.5 else u_cmd
     return saturation(v, p[VLIM]) if p[SAT_ON] > 0.5 else v
+
+
+@jit
+def amplifier_bounds(region, p):
+    """The command interval ``(low, high)`` of an amplifier region of :func:`motor_voltage`:
+    the dead band ``|u| <= dz``, the linear flanks up to the rail at ``dz + V_lim``, the rails
+    beyond (a block that is off has no edge there: infinite bounds)."""
+    dz = p[DZ] if p[DZ_ON] > 0.5 else 0.0
+    top = dz + p[VLIM] if p[SAT_ON] > 0.5 else math.inf
+    if region == AMP_DEAD:
+        return -dz, dz
+    if region == AMP_POS:
+        return dz, top
+    if region == AMP_NEG:
+        return -top, -dz
+    if region == AMP_RAIL_POS:
+        return top, math.inf
+    if region == AMP_RAIL_NEG:
+        return -math.inf, -top
+    return -top, top
+
+
+@jit
+def amplifier_region(u_cmd, p):
+    """The region of :func:`motor_voltage` that holds the command ``u_cmd`` (a command on an
+    edge belongs to the inner region)."""
+    dz = p[DZ] if p[DZ_ON] > 0.5 else 0.0
+    top = dz + p[VLIM] if p[SAT_ON] > 0.5 else math.inf
+    if u_cmd > top:
+        return AMP_RAIL_POS
+    if u_cmd < -top:
+        return AMP_RAIL_NEG
+    if p[DZ_ON] < 0.5:
+        return AMP_LINEAR
+    if u_cmd > dz:
+        return AMP_POS
+    if u_cmd < -dz:
+        return AMP_NEG
+    return AMP_DEAD
+
+
+@jit
+def amplifier_across(region, u_cmd, p):
+    """The region beyond the edge of ``region`` nearer to ``u_cmd`` (the one being crossed;
+    the command may sit a rounding error short of it at the located instant)."""
+    low, high = amplifier_bounds(region, p)
+    up = high - u_cmd < u_cmd - low
+    flank = p[DZ_ON] > 0.5
+    if region == AMP_RAIL_NEG:
+        return AMP_NEG if flank else AMP_LINEAR
+    if region == AMP_RAIL_POS:
+        return AMP_POS if flank else AMP_LINEAR
+    if region == AMP_POS:
+        return AMP_RAIL_POS if up else AMP_DEAD
+    if region == AMP_NEG:
+        return AMP_DEAD if up else AMP_RAIL_NEG
+    if region == AMP_DEAD:
+        return AMP_POS if up else AMP_NEG
+    return AMP_RAIL_POS if up else AMP_RAIL_NEG
+
+
+@jit
+def amplifier_voltage(u_cmd, m, p):
+    """:func:`motor_voltage` with the region of the amplifier mode held, so that its kinks
+    (the dead band's and the rail's edges) are mode changes and no step straddles one."""
+    region = m[M_AMP]
+    if region == AMP_DEAD:
+        return 0.0
+    if region == AMP_POS:
+        return u_cmd - p[DZ]
+    if region == AMP_NEG:
+        return u_cmd + p[DZ]
+    if region == AMP_RAIL_POS:
+        return p[VLIM]
+    if region == AMP_RAIL_NEG:
+        return -p[VLIM]
+    return u_cmd
 
 
 @jit
@@ -256,7 +341,7 @@ def outputs(t, x, m, c, p):
 @inline
 def derivatives(t, x, m, c, p, u_cmd, w, dx):
     """Eqs. (1)-(3) and the drivetrain in the current mode, with the energy accounts."""
-    v = motor_voltage(u_cmd, p)
+    v = amplifier_voltage(u_cmd, m, p)
     i = x[I]
     wm = x[WM]
     n = p[N]
@@ -308,9 +393,12 @@ def derivatives(t, x, m, c, p, u_cmd, w, dx):
 
 @inline
 def guards(t, x, m, c, p, u_cmd, w, g):
-    """Slip speed or breakaway margin, backlash flanks, gap or pushing force."""
+    """Slip speed or breakaway margin, backlash flanks, gap or pushing force, amplifier edges."""
     for k in range(N_GUARDS):
         g[k] = 1.0
+    low, high = amplifier_bounds(m[M_AMP], p)
+    if not (math.isinf(low) and math.isinf(high)):
+        g[G_AMP] = min(u_cmd - low, high - u_cmd)
     fm = m[M_FRICTION]
     rigid = m[M_BACKLASH] == BL_RIGID
     blocked = m[M_STOP] == ST_BLOCKED
@@ -406,13 +494,16 @@ def transition(k, t, x, m, c, p, u_cmd, w):
                 m[M_GUIDE] = FR_STUCK
         else:
             m[M_STOP] = ST_FREE
+    elif k == G_AMP:
+        m[M_AMP] = amplifier_across(m[M_AMP], u_cmd, p)
 
 
 @jit
 def initialise(t, x, m, c, p, u_cmd, w):
     """A shaft at rest with dry friction starts stuck (on a rigid drive the guideway's counts
     as the motor's); the gear in the middle of its backlash; with backlash the screw has its
-    own guideway mode; the stop free when there is a workpiece (a finite surface position)."""
+    own guideway mode; the stop free when there is a workpiece (a finite surface position);
+    the amplifier in the region of the command."""
     m[M_BACKLASH] = BL_GAP if p[BL_ON] > 0.5 else BL_RIGID
     if motor_breakaway(m, p) > 0.0:
         m[M_FRICTION] = FR_STUCK if x[WM] == 0.0 else (FR_POS if x[WM] > 0.0 else FR_NEG)
@@ -423,13 +514,14 @@ def initialise(t, x, m, c, p, u_cmd, w):
     else:
         m[M_GUIDE] = FR_FREE
     m[M_STOP] = ST_NONE if math.isinf(w) else ST_FREE
+    m[M_AMP] = amplifier_region(u_cmd, p)
 
 
 @jit
 def record(t, x, m, c, p, u_cmd, w, row):
     """The signals of :data:`SIGNALS`."""
     row[S_UCMD] = u_cmd
-    row[S_UMOT] = motor_voltage(u_cmd, p)
+    row[S_UMOT] = amplifier_voltage(u_cmd, m, p)
     row[S_I] = x[I]
     row[S_WM] = x[WM]
     row[S_THM] = x[THM]
@@ -454,3 +546,4 @@ def record(t, x, m, c, p, u_cmd, w, row):
     row[S_BMODE] = m[M_BACKLASH]
     row[S_SMODE] = m[M_STOP]
     row[S_GMODE] = m[M_GUIDE]
+    row[S_AMODE] = m[M_AMP]

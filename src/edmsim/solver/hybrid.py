@@ -33,8 +33,8 @@ from edmsim.solver.status import (
 
 # <model>
 from edmsim.solver.model import (
-    N_GUARDS, N_MEMORY, N_MODES, N_SIGNALS, N_STATES, guards, initialise, next_event_s, record, rhs, sample,
-    transition,
+    GUARD_KINK, N_GUARDS, N_MEMORY, N_MODES, N_QUADRATURES, N_SIGNALS, N_STATES, QUADRATURE, guards, initialise,
+    next_event_s, record, rhs, sample, transition,
 )
 # </model>
 
@@ -219,11 +219,16 @@ def _lu_solve(a, b):
 @jit
 def _jacobian(t, y, f0, mode, mem, p, atol, rtol, jac, ft, ys, fx):
     """Forward-difference Jacobian ``jac = df/dy`` and ``ft = df/dt`` at ``(t, y)`` in the
-    current modes (increments sqrt(eps) relative to the state or its tolerance scale)."""
+    current modes (increments sqrt(eps) relative to the state or its tolerance scale); the
+    columns of quadratures, which no derivative reads, are zero without an evaluation."""
     ns = y.shape[0]
     for j in range(ns):
         ys[j] = y[j]
     for j in range(ns):
+        if QUADRATURE[j] == 1:
+            for i in range(ns):
+                jac[i, j] = 0.0
+            continue
         ys[j] = y[j] + JAC_DELTA * max(abs(y[j]), atol[j] / rtol)
         d = ys[j] - y[j]
         rhs(t, ys, mode, mem, p, fx)
@@ -413,14 +418,18 @@ def _refine(k, stiff, t, h, eta, mode, mem, p, work, g, stats):
     """The instant where guard ``k`` crosses zero, refined on true steps (the dense output
     located it at ``t + eta``): regula falsi (Illinois) on the guard at the end of a true
     step from ``t``, bracketed by its start (>= 0) and the first step (``h``) if that ended
-    below zero. Leaves the step to the returned length in ``work``; a crossing of the dense
-    output that no true step confirms stays where the dense output put it."""
+    below zero; for a kink (``GUARD_KINK``) the first true step that ends below zero. Leaves
+    the step to the returned length in ``work``; a crossing of the dense output that no true
+    step confirms stays where the dense output put it."""
     g_end = g[1]
     lo, g_lo = 0.0, g[2][k]
     hi, g_hi = h, g[0][k]
     stats[ST_RHS] += _trial(stiff, t, eta, mode, mem, p, work)
     guards(t + eta, work[9], mode, mem, p, g_end)
+    kink = GUARD_KINK[k] == 1
     if g_end[k] < 0.0:
+        if kink:
+            return eta
         hi, g_hi = eta, g_end[k]
     else:
         lo, g_lo = eta, g_end[k]
@@ -437,6 +446,8 @@ def _refine(k, stiff, t, h, eta, mode, mem, p, work, g, stats):
         last = eta
         guards(t + eta, work[9], mode, mem, p, g_end)
         if g_end[k] < 0.0:
+            if kink:
+                return eta
             hi, g_hi = eta, g_end[k]
             if side < 0:
                 g_lo *= 0.5
@@ -462,8 +473,9 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, method, out
     """Integrate the system from ``x0`` at t = 0 to ``t_end``; returns the status code.
 
     The caller provides every buffer (so that this loop needs no reference counting):
-    ``out`` (n_out, N_SIGNALS) receives one row of signals every ``dt_out`` (the dense output
-    of steps that never cross a switch), ``stats`` (N_STATS) zeros, ``work`` (N_WORK,
+    ``out`` (n_out, N_SIGNALS, uninitialised) receives one row of signals every ``dt_out``
+    (the dense output of steps that never cross a switch; NaN from where a failed run
+    stopped), ``stats`` (N_STATS) zeros, ``work`` (N_WORK,
     N_STATES) scratch whose row 0 holds the final state, ``mode`` (N_MODES) zeros, ``mem``
     (N_MEMORY) zeros and ``g`` (N_GUARD_ROWS, N_GUARDS) scratch. ``method`` is
     ``METHOD_DOPRI5`` or ``METHOD_AUTO`` (:mod:`edmsim.solver.status`).
@@ -471,6 +483,7 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, method, out
     for j in range(N_STATES):
         work[0, j] = x0[j]
     if not start(work[0], mode, mem, p, g[1]):
+        _fill_nan(out, 0)
         return STATUS_TOO_MANY_EVENTS
     record(0.0, work[0], mode, mem, p, out, 0)
     fresh_solver(work, min(max_step, 1e-7, t_end))
@@ -513,7 +526,8 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
     h = work[H_ROW, 0]
     stiff = work[CTRL_ROW + C_STIFF, 0] > 0.0
     have_jacobian = False
-    cost_ratio = (ns + 8.0) / 6.0  # right-hand sides of a Rodas4 step (Jacobian included) per Dormand-Prince step
+    cost_ratio = (ns - N_QUADRATURES + 8.0) / 6.0  # right-hand sides of a Rodas4 step (Jacobian included) per
+    # Dormand-Prince step
     budget_spent = False
     status = STATUS_OK
     while t < t_end * (1.0 - 1e-14):
@@ -536,7 +550,7 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
             break
         if stiff and not have_jacobian:
             _jacobian(t, y, f0, mode, mem, p, atol, rtol, work[J_ROW:LU_ROW], work[FT_ROW], tmp, work[FX_ROW])
-            stats[ST_RHS] += ns + 1
+            stats[ST_RHS] += ns - N_QUADRATURES + 1
             have_jacobian = True
         n_rhs = _trial(stiff, t, h, mode, mem, p, work)
         stats[ST_RHS] += n_rhs
@@ -660,7 +674,17 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
         while j_out < n_out:  # rounding at the very end: the final state
             record((k_first + j_out) * dt_out, y, mode, mem, p, out, j_out)
             j_out += 1
+    elif status != STATUS_OK:
+        _fill_nan(out, j_out)
     return status, j_out, t
+
+
+@jit
+def _fill_nan(out, first):
+    """Rows ``first`` onwards of ``out`` to NaN: what a failed run did not reach."""
+    for j in range(first, out.shape[0]):
+        for k in range(out.shape[1]):
+            out[j, k] = math.nan
 
 
 CHUNK_ROWS = 4096  # output rows a batch variant holds at a time

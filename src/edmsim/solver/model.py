@@ -22,6 +22,11 @@ N_MEMORY = 0
 N_GUARDS = 0
 N_SIGNALS = 0
 """Sizes of the state, mode, memory and guard vectors, and signals per output row."""
+GUARD_KINK: tuple[int, ...] = (0,)
+"""1 for each guard across which the right-hand side is continuous (:class:`~edmsim.components.base.Guard`)."""
+QUADRATURE: tuple[int, ...] = (0,)
+N_QUADRATURES = 0
+"""1 for each state that no derivative reads (:class:`~edmsim.components.base.State`), and their number."""
 
 
 def _interface(*args: Any) -> Any:
