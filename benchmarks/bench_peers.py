@@ -24,9 +24,15 @@ contact, saturation and clamp as state functions. The reference is edmsim's inde
 reference path (SciPy DOP853 at rtol 1e-11 with event location on the mode-switched model);
 each tool's error is its largest electrode-position error against it on a common 0.1 ms grid.
 
-Times are CPU seconds of this process (``time.process_time``), the median of repeated runs
-after a warm-up, so compilation is excluded; it is measured apart, in fresh processes: cold
-(empty kernel and numba caches) and warm (the caches the cold one filled).
+Times are CPU seconds of this process (``time.process_time``), the least of repeated runs
+after a warm-up (the least is the run that the machine's other work disturbed least; every
+tool is timed the same way), so compilation is excluded; it is measured apart, in fresh
+processes: cold (empty kernel and numba caches) and warm (the caches the cold one filled).
+
+Every tool writes the electrode position on the common 0.1 ms grid (edmsim writes its 23
+signals there). The *end state only* rows time edmsim (two output rows) and the careful
+LSODA peer (no ``t_eval``) once more without that grid: the cost of the integration alone,
+which is what grows with simulated time in a settled phase; their error is at the end.
 
 Run: ``python benchmarks/bench_peers.py`` (``--quick``: fewer repetitions, python-control at
 0.2 s only, no batch scaling). Ratios are what to quote: these machines are shared and noisy.
@@ -37,7 +43,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -208,21 +213,28 @@ def control_run(system: ct.InterconnectedSystem, params: edmsim.SystemParams, gr
 
 
 def edmsim_run(params: edmsim.SystemParams) -> tuple[np.ndarray, dict[str, int]]:
-    """Electrode position of one kernel run on the ``GRID_S`` grid, and the solver statistics."""
+    """Electrode position of one kernel run on its output grid, and the solver statistics."""
     system = system_for("servo")
     run = system.run(system.pack(params), params.experiment.servo_duration_s, params.solver)
     return run.column("electrode_position_m"), run.stats
 
 
+def scipy_end(rhs: Callable[..., Any], params: edmsim.SystemParams, duration_s: float, rtol: float) -> float:
+    """The careful peer without an output grid: the electrode position at the end."""
+    k = _constants(params)
+    sol = solve_ivp(rhs, (0.0, duration_s), initial_state(k), method="LSODA", rtol=rtol, atol=ATOL)
+    return float(k["z0"] - k["r"] * sol.y[4, -1])
+
+
 def cpu(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
-    """Median CPU time of ``repeats`` runs after a warm-up, and the last value."""
+    """Least CPU time of ``repeats`` runs after a warm-up, and the last value."""
     value = fn()
     times = []
     for _ in range(repeats):
         t0 = time.process_time()
         value = fn()
         times.append(time.process_time() - t0)
-    return statistics.median(times), value
+    return min(times), value
 
 
 _CHILD = """
@@ -250,6 +262,10 @@ def compile_times() -> tuple[tuple[float, float], tuple[float, float]]:
     return measured[0], measured[1]
 
 
+def _line(rtol: float, name: str, secs: float, base: float, err: float, steps: str) -> None:
+    print(f"{rtol:>6g}  {name:<34}{secs * 1e3:>8.2f} ms{secs / base:>14.1f}x{err * 1e9:>9.3g} nm{steps:>9}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true",
@@ -257,8 +273,9 @@ def main() -> None:
     args = parser.parse_args()
     repeats = 3 if args.quick else 7
     servo = system_for("servo")
-    print("Closed-loop nonlinear servo; CPU time, median after a warm-up (compilation excluded); "
-          f"atol {ATOL:g}; error = largest electrode-position error against the reference")
+    print("Closed-loop nonlinear servo; CPU time, the least of the repeats after a warm-up (compilation "
+          f"excluded); atol {ATOL:g}; error = largest electrode-position error against the reference (end "
+          "only: at the end)")
     for duration in DURATIONS_S:
         grid = np.arange(round(duration / GRID_S) + 1) * GRID_S
         p_ref = benchmark_params(duration)
@@ -284,9 +301,15 @@ def main() -> None:
                 for method in ("LSODA", "RK45"):
                     secs, z = cpu(lambda m=method, c=control, q=p_ref, g=grid, r=rtol: control_run(c, q, g, m, r), 1)
                     rows.append((f"python-control {method}", secs, float(np.max(np.abs(z - reference))), ""))
-            base = rows[0][1]
             for name, secs, err, steps in rows:
-                print(f"{rtol:>6g}  {name:<34}{secs * 1e3:>8.2f} ms{secs / base:>14.1f}x{err * 1e9:>9.3g} nm{steps:>9}")
+                _line(rtol, name, secs, rows[0][1], err, steps)
+            p_end = benchmark_params(duration, rtol).with_values({"solver.output_interval_s": duration})
+            end_secs, (z_end, stats) = cpu(lambda p=p_end: edmsim_run(p), repeats)
+            rhs = careful_rhs(p_ref)
+            peer_secs, peer_z = cpu(lambda rhs=rhs, q=p_ref, d=duration, r=rtol: scipy_end(rhs, q, d, r), peer_reps)
+            _line(rtol, "edmsim auto, end state only", end_secs, end_secs, abs(z_end[-1] - reference[-1]),
+                  str(stats["steps"]))
+            _line(rtol, "SciPy LSODA careful, end only", peer_secs, end_secs, abs(peer_z - reference[-1]), "")
 
     (cold_cpu, cold_wall), (warm_cpu, warm_wall) = compile_times()
     print("\nCompile (excluded above), a fresh process importing edmsim and running the 0.2 s servo once:")

@@ -89,9 +89,12 @@ JAC_DELTA = 1.5e-8  # relative forward-difference increment of the Jacobian, abo
 # estimated from the last two stages of an accepted Dormand-Prince step, near its stability limit (3.3)
 # STIFF_STEPS times (CALM_STEPS steps below it start the count again)
 STIFF_H_LAMBDA, STIFF_STEPS, CALM_STEPS, STIFF_GRACE = 3.25, 15, 6, 5
-# Rodas4 runs at 1/100 of the tolerances: at the same rtol its long steps let the global error of a slow
-# ramp (a stuck motor's PID integrator) shift the breakaway on the 20 s servo by 80 ms (dopri5: 0.2 ms)
-STIFF_TOL_FACTOR = 0.01
+# Rodas4 runs at 1/10 of the tolerances, so that its global error over a long stiff phase stays near
+# Dormand-Prince's: at the same rtol its long steps shifted the breakaway that ends the 20 s servo's 15 s
+# stuck phase by 80 ms (dopri5: 0.2 ms). That instant is ill-conditioned (the PID integrator creeps the
+# torque towards breakaway, and a 0.06 nm change of the resting position moves it by 90 ms); at 1/10 the
+# benchmark's runs place it within 0.2 ms at rtol 1e-6 and 1e-8
+STIFF_TOL_FACTOR = 0.1
 
 # rows of the integrator's scratch ``work`` (N_WORK, N_STATES)
 H_ROW = 12  # slot 0 carries the step size between calls
@@ -383,6 +386,17 @@ def _dip(k, t, h, v0, v1, v2, v3, work, mode, mem, p, g):
     return best
 
 
+LEBESGUE_4 = 1.7  # bounds the Lebesgue constant of cubic interpolation at 4 equispaced nodes (1.631)
+
+
+@jit
+def _may_dip(v0, v1, v2, v3):
+    """False if the cubic through four non-negative node values cannot go below zero: it
+    stays within ``LEBESGUE_4`` half-ranges of their mid-range (a cheap test before :func:`_dip`)."""
+    lo, hi = min(min(v0, v1), min(v2, v3)), max(max(v0, v1), max(v2, v3))
+    return 0.5 * (hi + lo) <= LEBESGUE_4 * 0.5 * (hi - lo)
+
+
 @jit
 def _scan(t, h, work, mode, mem, p, g):
     """The earliest guard crossing inside an accepted step, from the guards at its start
@@ -405,8 +419,10 @@ def _scan(t, h, work, mode, mem, p, g):
             s = _locate(k, t, h, 1.0 / 3.0, 2.0 / 3.0, work, mode, mem, p, g_tmp)
         elif g_end[k] < 0.0:
             s = _locate(k, t, h, 2.0 / 3.0, 1.0, work, mode, mem, p, g_tmp)
-        else:
+        elif _may_dip(g0[k], ga[k], gb[k], g_end[k]):
             s = _dip(k, t, h, g0[k], ga[k], gb[k], g_end[k], work, mode, mem, p, g_tmp)
+        else:
+            s = 2.0
         if s < s_ev:
             s_ev = s
             k_ev = k
@@ -658,6 +674,8 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
                     ctrl[C_CALM] = 0.0
                     if worse:  # a failed episode: wait twice as long before the next
                         ctrl[C_WAIT] = 2.0 * max(ctrl[C_WAIT], 1.0)
+                    elif ctrl[C_STEPS] > STIFF_GRACE:  # one that paid until a mode change: half as long
+                        ctrl[C_WAIT] = max(0.5 * ctrl[C_WAIT], 1.0)
             elif k_ev >= 0:
                 ctrl[C_COUNT] = 0.0
             elif ctrl[C_COUNT] >= STIFF_STEPS * max(ctrl[C_WAIT], 1.0):
