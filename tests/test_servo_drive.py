@@ -12,8 +12,19 @@ from _support import column, run
 import edmsim
 from edmsim import SystemParams
 from edmsim.components.servo_drive import (
-    AMP_DEAD, AMP_LINEAR, AMP_NEG, AMP_POS, AMP_RAIL_NEG, AMP_RAIL_POS, BL_NEG, BL_POS, amplifier_across,
-    amplifier_region, input_range_v, motor_voltage, pack,
+    AMP_DEAD,
+    AMP_LINEAR,
+    AMP_NEG,
+    AMP_POS,
+    AMP_RAIL_NEG,
+    AMP_RAIL_POS,
+    BL_NEG,
+    BL_POS,
+    amplifier_across,
+    amplifier_region,
+    input_range_v,
+    motor_voltage,
+    pack,
 )
 from edmsim.experiments import system_for
 
