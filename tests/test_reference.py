@@ -65,10 +65,13 @@ def _after_backlash_impacts(ref: np.ndarray, params: SystemParams) -> np.ndarray
 
 _IMPACT_TIMING = pytest.mark.xfail(
     strict=True,
-    reason="known defect: since the amplifier gives the motor the whole 24 V rail (not 23.7 V), the nonlinear "
-    "servo's backlash impacts are harder and the electrode speed just after one errs 167 rtol against the 30 "
-    "allowed (measured with the impact instant already refined on true steps; 26 rtol before the amplifier "
-    "change); positions and every speed away from impacts stay within their bounds. Cause not found yet.",
+    reason="known defect: the electrode speed in the output row just after a backlash contact onset (11.5 ms) "
+    "errs 230 rtol against the 30 allowed; positions and every speed away from impacts stay within their bounds. "
+    "Measured: the error does not follow rtol (193 rtol at 1e-7, 1.1 at 1e-8, 5980 at 1e-9), the dense output's "
+    "order (cubic or quartic) does not change it, and it vanishes with max_step_s 1e-5 (2.7 rtol) or 2e-6 "
+    "(0.03). Our reading, not proven: the contact instant located from long steps; the tolerance on the two "
+    "angles (0.12 and 1.18 rad there) allows gear-deflection errors of order rtol x angle, which shift the "
+    "instant at which the deflection reaches the 1.75 mrad backlash. Not fixed.",
 )
 
 

@@ -49,6 +49,10 @@ E1, E3, E4, E5, E6, E7 = (
     71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0,
 )
 C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
+# its continuous extension of order 4 (Shampine 1986; Hairer, Norsett & Wanner, Solving ODEs I, sec. II.6,
+# as in dopri5.f): the quartic term q4 = h (D1 k1 + D3 k3 + D4 k4 + D5 k5 + D6 k6 + D7 k7)
+D1, D3, D4 = -12715105075.0 / 11282082432.0, 87487479700.0 / 32700410799.0, -10690763975.0 / 1880347072.0
+D5, D6, D7 = 701980252875.0 / 199316789632.0, -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0
 
 # Rodas4 (Hairer & Wanner 1996, Solving ODEs II, sec. IV.7; coefficients of ROCOE, METH = 1,
 # in Hairer's rodas.f): L-stable, stiffly accurate, order 4 with an embedded order 3 and a
@@ -98,11 +102,12 @@ STIFF_TOL_FACTOR = 0.1
 
 # rows of the integrator's scratch ``work`` (N_WORK, N_STATES)
 H_ROW = 12  # slot 0 carries the step size between calls
-Q2_ROW, Q3_ROW = 13, 14  # the step's dense output, y(s) = y0 + s (y1 - y0 + (s - 1) (q2 + s q3)), s in [0, 1]
-FT_ROW, FX_ROW, K_ROW = 15, 16, 17  # df/dt, an evaluation of f, and the six Rodas4 stages
-CTRL_ROW = 23  # slot 0 of rows CTRL_ROW + C_*: the method switch's state, kept between calls (all 0 at a start)
+# the step's dense output, y(s) = y0 + s (y1 - y0 + (s - 1) (q2 + s (q3 + (s - 1) q4))), s in [0, 1]
+Q2_ROW, Q3_ROW, Q4_ROW = 13, 14, 15
+FT_ROW, FX_ROW, K_ROW = 16, 17, 18  # df/dt, an evaluation of f, and the six Rodas4 stages
+CTRL_ROW = 24  # slot 0 of rows CTRL_ROW + C_*: the method switch's state, kept between calls (all 0 at a start)
 C_STIFF, C_COUNT, C_CALM, C_H_SWITCH, C_STEPS, C_WAIT = 0, 1, 2, 3, 4, 5
-J_ROW = 29  # the Jacobian (N_STATES rows), its LU factors (N_STATES rows) and their pivots (one row)
+J_ROW = 30  # the Jacobian (N_STATES rows), its LU factors (N_STATES rows) and their pivots (one row)
 LU_ROW = J_ROW + N_STATES
 PIV_ROW = LU_ROW + N_STATES
 N_WORK = PIV_ROW + 1
@@ -245,7 +250,7 @@ def _jacobian(t, y, f0, mode, mem, p, atol, rtol, jac, ft, ys, fx):
 
 
 @jit
-def _rodas_step(t, y, f0, h, mode, mem, p, jac, lu, ft, k, ys, fx, y1, f1, err, q2, q3):
+def _rodas_step(t, y, f0, h, mode, mem, p, jac, lu, ft, k, ys, fx, y1, f1, err, q2, q3, q4):
     """One Rodas4 step from ``(t, y)`` with the Jacobian ``jac`` and ``ft`` there: ``y1``,
     ``f1 = f(t+h, y1)``, the dense output and an error estimate that bounds both (the last
     stage, and the dense output's defect); False if ``I / (h gamma) - J`` is singular."""
@@ -298,7 +303,7 @@ def _rodas_step(t, y, f0, h, mode, mem, p, jac, lu, ft, k, ys, fx, y1, f1, err, 
     # the dense output's own error (order reduction makes it far larger than the step's on stiff
     # components, and odd about mid-step): its defect y'(s) - f(y(s)) at s = 1/4 through
     # (I / (h gamma) - J)^-1, which is h gamma on the smooth components and -1/lambda on stiff ones
-    _dense(y, y1, q2, q3, 0.25, ys)
+    _dense(y, y1, q2, q3, q4, 0.25, ys)
     rhs(t + 0.25 * h, ys, mode, mem, p, fx)
     for i in range(ns):
         k[0, i] = (y1[i] - y[i] - 0.5 * q2[i] - 0.3125 * q3[i]) / h - fx[i]
@@ -315,36 +320,43 @@ def _trial(stiff, t, h, mode, mem, p, work):
     the Jacobian in ``work`` if ``stiff``, else Dormand-Prince): the new state, its
     derivative, the error estimate and the dense output in their rows; returns the number of
     right-hand-side evaluations, 0 if the step could not be taken."""
-    y, f0, y1, f1, err, q2, q3 = work[0], work[1], work[9], work[7], work[10], work[Q2_ROW], work[Q3_ROW]
+    y, f0, y1, f1, err, q2, q3, q4 = (
+        work[0], work[1], work[9], work[7], work[10], work[Q2_ROW], work[Q3_ROW], work[Q4_ROW]
+    )
     if stiff:
+        for j in range(y.shape[0]):
+            q4[j] = 0.0  # Rodas4's continuous extension is cubic
         ok = _rodas_step(t, y, f0, h, mode, mem, p, work[J_ROW:LU_ROW], work[LU_ROW:N_WORK], work[FT_ROW],
-                         work[K_ROW:CTRL_ROW], work[8], work[FX_ROW], y1, f1, err, q2, q3)
+                         work[K_ROW:CTRL_ROW], work[8], work[FX_ROW], y1, f1, err, q2, q3, q4)
         return 7 if ok else 0
     _dp_step(t, y, f0, h, mode, mem, p, work[2], work[3], work[4], work[5], work[6], f1, work[8], y1, err)
-    for j in range(y.shape[0]):  # the cubic Hermite interpolant through both ends
+    k3, k4, k5, k6 = work[3], work[4], work[5], work[6]
+    for j in range(y.shape[0]):  # the order-4 continuous extension through both ends
         dy = y1[j] - y[j]
         q2[j] = dy - h * f0[j]
         q3[j] = h * (f0[j] + f1[j]) - 2.0 * dy
+        q4[j] = h * (D1 * f0[j] + D3 * k3[j] + D4 * k4[j] + D5 * k5[j] + D6 * k6[j] + D7 * f1[j])
     return 6
 
 
 @jit
-def _dense(y0, y1, q2, q3, s, out):
-    """The step's dense output at fraction ``s`` in [0, 1]."""
+def _dense(y0, y1, q2, q3, q4, s, out):
+    """The step's dense output at fraction ``s`` in [0, 1] (quartic for Dormand-Prince,
+    cubic for Rodas4, whose ``q4`` is zero)."""
     for j in range(y0.shape[0]):
-        out[j] = y0[j] + s * (y1[j] - y0[j] + (s - 1.0) * (q2[j] + s * q3[j]))
+        out[j] = y0[j] + s * (y1[j] - y0[j] + (s - 1.0) * (q2[j] + s * (q3[j] + (s - 1.0) * q4[j])))
 
 
 @jit
 def _locate(k, t, h, lo, hi, work, mode, mem, p, g):
     """Fraction of the step in ``(lo, hi]`` where guard ``k`` goes below zero on the dense
     output, given that it is >= 0 at ``lo`` and < 0 at ``hi`` (bisection, right end)."""
-    y, y1, q2, q3, yi = work[0], work[9], work[Q2_ROW], work[Q3_ROW], work[8]
+    y, y1, q2, q3, q4, yi = work[0], work[9], work[Q2_ROW], work[Q3_ROW], work[Q4_ROW], work[8]
     for _ in range(60):
         if (hi - lo) * h < 1e-15:
             break
         mid = 0.5 * (lo + hi)
-        _dense(y, y1, q2, q3, mid, yi)
+        _dense(y, y1, q2, q3, q4, mid, yi)
         guards(t + mid * h, yi, mode, mem, p, g)
         if g[k] < 0.0:
             hi = mid
@@ -356,8 +368,9 @@ def _locate(k, t, h, lo, hi, work, mode, mem, p, g):
 @jit
 def _dip(k, t, h, v0, v1, v2, v3, work, mode, mem, p, g):
     """Where guard ``k``, >= 0 at the four nodes s = 0, 1/3, 2/3, 1, dips below zero between
-    them: the interior minima of the cubic through the nodes (exact for a guard linear in the
-    state, since the dense output is cubic), checked on the dense output; 2.0 if nowhere."""
+    them: the interior minima of the cubic through the nodes (for a guard linear in the state,
+    exact on Rodas4's cubic dense output, and off by the quartic term on Dormand-Prince's),
+    checked on the dense output; 2.0 if nowhere."""
     d1, d2, d3 = v1 - v0, v2 - 2.0 * v1 + v0, v3 - 3.0 * v2 + 3.0 * v1 - v0
     # the cubic in u = 3 s: v0 + d1 u + d2 u (u - 1) / 2 + d3 u (u - 1) (u - 2) / 6; its slope's roots
     a, b, c = 0.5 * d3, d2 - d3, d1 - 0.5 * d2 + d3 / 3.0
@@ -372,14 +385,14 @@ def _dip(k, t, h, v0, v1, v2, v3, work, mode, mem, p, g):
     elif b != 0.0:
         r1 = -c / b
     best = 2.0
-    y, y1, q2, q3, yi = work[0], work[9], work[Q2_ROW], work[Q3_ROW], work[8]
+    y, y1, q2, q3, q4, yi = work[0], work[9], work[Q2_ROW], work[Q3_ROW], work[Q4_ROW], work[8]
     for u in (r1, r2):
         if not 0.0 < u < 3.0:
             continue
         if v0 + d1 * u + d2 * u * (u - 1.0) / 2.0 + d3 * u * (u - 1.0) * (u - 2.0) / 6.0 >= 0.0:
             continue
         s = u / 3.0
-        _dense(y, y1, q2, q3, s, yi)
+        _dense(y, y1, q2, q3, q4, s, yi)
         guards(t + s * h, yi, mode, mem, p, g)
         if g[k] < 0.0:
             best = min(best, _locate(k, t, h, math.floor(u) / 3.0, s, work, mode, mem, p, g))
@@ -403,11 +416,11 @@ def _scan(t, h, work, mode, mem, p, g):
     (``g[2]``), end (``g[0]``) and two interior nodes of its dense output: ``(guard,
     fraction)``, or ``(-1, 2.0)``. A crossing that starts and ends between two nodes is found
     at the interior minimum of the cubic through them."""
-    y, y1, q2, q3, yi = work[0], work[9], work[Q2_ROW], work[Q3_ROW], work[8]
+    y, y1, q2, q3, q4, yi = work[0], work[9], work[Q2_ROW], work[Q3_ROW], work[Q4_ROW], work[8]
     g_end, g_tmp, g0, ga, gb = g[0], g[1], g[2], g[3], g[4]
-    _dense(y, y1, q2, q3, 1.0 / 3.0, yi)
+    _dense(y, y1, q2, q3, q4, 1.0 / 3.0, yi)
     guards(t + h / 3.0, yi, mode, mem, p, ga)
-    _dense(y, y1, q2, q3, 2.0 / 3.0, yi)
+    _dense(y, y1, q2, q3, q4, 2.0 / 3.0, yi)
     guards(t + 2.0 * h / 3.0, yi, mode, mem, p, gb)
     k_ev, s_ev = -1, 2.0
     for k in range(N_GUARDS):
@@ -531,7 +544,7 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
     ns = N_STATES
     n_out = out.shape[0]
     y, f0, tmp, y1, f1, err, yi = work[0], work[1], work[8], work[9], work[7], work[10], work[11]
-    q2, q3 = work[Q2_ROW], work[Q3_ROW]
+    q2, q3, q4 = work[Q2_ROW], work[Q3_ROW], work[Q4_ROW]
     g_end, g0 = g[0], g[2]
     t = t0
     j_out = 0
@@ -619,6 +632,7 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
                     f1[j] = f0[j]
                     q2[j] = 0.0
                     q3[j] = 0.0
+                    q4[j] = 0.0
             h_done = h_ev
         else:
             h_done = h
@@ -627,7 +641,7 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
         while j_out < n_out and (k_first + j_out) * dt_out <= t_new * (1.0 + 1e-13):
             tk = (k_first + j_out) * dt_out
             s = (tk - t) / h_done if h_done > 0.0 else 1.0
-            _dense(y, y1, q2, q3, min(max(s, 0.0), 1.0), yi)
+            _dense(y, y1, q2, q3, q4, min(max(s, 0.0), 1.0), yi)
             record(tk, yi, mode, mem, p, out, j_out)
             j_out += 1
         for j in range(ns):
