@@ -632,6 +632,27 @@ def test_integrator_holds_only_while_integrating_would_push_further_into_the_lim
 
 
 # --- long runs: the stiff phases ---------------------------------------------------------------------
+@pytest.mark.parametrize("rtol", [1e-6, 1e-8])
+def test_a_breakaway_after_15_s_stuck_is_placed_alike_by_long_stiff_steps_and_short_explicit_ones(
+    preset: SystemParams, rtol: float
+) -> None:
+    """Without the dead band the PID integrator ramps the stuck motor's torque up to breakaway
+    at about 15.6 s. Rodas4 crosses that ramp in steps of up to 0.1 s, Dormand-Prince in
+    0.2 ms ones; the refined instant must agree within 1 ms (the benchmark's run once placed it
+    90 ms late, at the far end of a 0.1 s step, when the event refinement met the guard exactly
+    zero)."""
+    params = preset.with_values({"dead_zone.enabled": False})
+    breakaway = {}
+    for method in ("dopri5", "auto"):
+        r = run(params, "servo", 20.0, method=method, rtol=rtol, output_interval_s=1e-4, max_step_s=0.1)
+        t, mode = column(r, "time_s"), column(r, "friction_mode")
+        late = t > 5.0
+        assert (mode[late] == FR_STUCK).any(), "precondition: stuck after the approach"
+        breakaway[method] = t[late][np.argmax((mode[late] != FR_STUCK) & (np.roll(mode[late], 1) == FR_STUCK))]
+    assert breakaway["dopri5"] > 15.0, "precondition: it breaks away after 15 s"
+    assert abs(breakaway["auto"] - breakaway["dopri5"]) <= 1e-3
+
+
 @pytest.mark.parametrize("dead_zone", [True, False], ids=["resting", "breaking-away"])
 def test_auto_method_follows_the_explicit_run_through_a_20_s_servo_at_a_fraction_of_the_steps(
     preset: SystemParams, dead_zone: bool

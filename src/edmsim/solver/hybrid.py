@@ -93,12 +93,6 @@ JAC_DELTA = 1.5e-8  # relative forward-difference increment of the Jacobian, abo
 # estimated from the last two stages of an accepted Dormand-Prince step, near its stability limit (3.3)
 # STIFF_STEPS times (CALM_STEPS steps below it start the count again)
 STIFF_H_LAMBDA, STIFF_STEPS, CALM_STEPS, STIFF_GRACE = 3.25, 15, 6, 5
-# Rodas4 runs at 1/10 of the tolerances, so that its global error over a long stiff phase stays near
-# Dormand-Prince's: at the same rtol its long steps shifted the breakaway that ends the 20 s servo's 15 s
-# stuck phase by 80 ms (dopri5: 0.2 ms). That instant is ill-conditioned (the PID integrator creeps the
-# torque towards breakaway, and a 0.06 nm change of the resting position moves it by 90 ms); at 1/10 the
-# benchmark's runs place it within 0.2 ms at rtol 1e-6 and 1e-8
-STIFF_TOL_FACTOR = 0.1
 
 # rows of the integrator's scratch ``work`` (N_WORK, N_STATES)
 H_ROW = 12  # slot 0 carries the step size between calls
@@ -447,9 +441,11 @@ def _refine(k, stiff, t, h, eta, mode, mem, p, work, g, stats):
     """The instant where guard ``k`` crosses zero, refined on true steps (the dense output
     located it at ``t + eta``): regula falsi (Illinois) on the guard at the end of a true
     step from ``t``, bracketed by its start (>= 0) and the first step (``h``) if that ended
-    below zero; for a kink (``GUARD_KINK``) the first true step that ends below zero. Leaves
-    the step to the returned length in ``work``; a crossing of the dense output that no true
-    step confirms stays where the dense output put it."""
+    below zero; for a kink (``GUARD_KINK``) the first true step that ends below zero. A true
+    step that ends with the guard exactly zero ends the search there (before, the search then
+    fell back to the far end of its bracket: up to a whole step late). Leaves the step to the
+    returned length in ``work``; a crossing of the dense output that no true step confirms
+    stays where the dense output put it."""
     g_end = g[1]
     lo, g_lo = 0.0, g[2][k]
     hi, g_hi = h, g[0][k]
@@ -486,9 +482,10 @@ def _refine(k, stiff, t, h, eta, mode, mem, p, work, g, stats):
             if side > 0:
                 g_hi *= 0.5
             side = 1
-    if last != hi:
-        stats[ST_RHS] += _trial(stiff, t, hi, mode, mem, p, work)
-    return hi
+    best = lo if g_lo == 0.0 else hi  # a true step that ends exactly on the surface is the instant itself
+    if last != best:
+        stats[ST_RHS] += _trial(stiff, t, best, mode, mem, p, work)
+    return best
 
 
 @jit
@@ -588,8 +585,6 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
             r = err[j] / (atol[j] + rtol * max(abs(y[j]), abs(y1[j])))
             sq += r * r
         sq /= ns
-        if stiff:
-            sq /= STIFF_TOL_FACTOR**2
         if n_rhs == 0 or not math.isfinite(sq):
             stats[ST_REJECTED] += 1
             h *= 0.1
