@@ -19,9 +19,12 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
-from edmsim import load_config
+from edmsim import SystemParams, load_config, simulate
+from edmsim.app import build_params, page_params
+from edmsim.units import display
 
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 _MISSING = [name for name, path in (("chromium", CHROMIUM), ("chromium-driver", DRIVER)) if path is None]
@@ -48,17 +51,18 @@ WAIT_S = 60.0
 """How long one change may take to reach the page (a loaded CI machine)."""
 
 # the first element matching a selector, searched through every shadow root (Panel renders in them)
-_FIND = """
-function find(root, selector) {
-  const hit = root.querySelector(selector);
-  if (hit) return hit;
-  for (const el of root.querySelectorAll('*')) {
-    if (el.shadowRoot) { const deep = find(el.shadowRoot, selector); if (deep) return deep; }
-  }
-  return null;
-}
+_FIND_JS = (Path(__file__).parent / "find_in_shadow_roots.js").read_text()
+_FIND = _FIND_JS + """
 const host = find(document, arguments[0]);
 return host && arguments[1] ? find(host.shadowRoot || host, arguments[1]) : host;
+"""
+_BURST = _FIND_JS + """
+const host = find(document, '.slider-controller-kp_v_per_m');
+const box = find(host.shadowRoot || host, 'input');
+const source = Bokeh.documents[0].get_model_by_name('curve_nonlinear');
+window.edmsimDrawn = 0;
+source.connect(source.change, () => { window.edmsimDrawn += 1; });
+for (const value of arguments[0]) { box.value = String(value); box.dispatchEvent(new Event('change')); }
 """
 _CURVE = """
 const doc = window.Bokeh && Bokeh.documents.length ? Bokeh.documents[0] : null;
@@ -193,3 +197,20 @@ def test_the_playground_in_a_real_browser(server: str, browser: tuple[Any, Path]
     assert params.controller.kp_v_per_m == pytest.approx(kp, rel=1e-12)
     assert params.friction.coulomb_torque_nm == pytest.approx(2.5e-3, rel=1e-12)
     assert (tmp_path / "refused.png").stat().st_size > 10_000
+
+
+def test_a_burst_of_changes_is_merged_and_ends_on_the_last_value(server: str, browser: tuple[Any, Path],
+                                                                 preset: SystemParams) -> None:
+    """Typed values arriving faster than the runs: the server merges them (no backlog of
+    runs), and the curves it leaves are the last value's (to the bit: the same run)."""
+    driver, _ = browser
+    driver.get(server)
+    _wait("the nonlinear curve", lambda: driver.execute_script(_CURVE, "curve_nonlinear"))
+    values = [150_000 + 4_000 * k for k in range(30)]  # V/m, the Kp box's unit
+    driver.execute_script(_BURST, values)
+    last = page_params(build_params(preset, "pid", {"controller.kp_v_per_m": float(values[-1])}), "edm")
+    run = simulate(last, "edm", "nonlinear")
+    expected = run[run.experiment.tracked] * display(run.experiment.tracked).scale  # as drawn
+    _wait("the last value's curve", lambda: np.array_equal(driver.execute_script(_CURVE, "curve_nonlinear"), expected))
+    drawn = driver.execute_script("return window.edmsimDrawn")
+    assert 1 <= drawn < len(values)

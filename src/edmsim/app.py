@@ -19,6 +19,11 @@ side (the compiled kernels release the GIL), recording at most :data:`PLOT_ROWS`
 --config`` reproduces the page's metrics). A refused value or a failed run shows one red
 sentence and leaves the last good curves in place, and the server keeps running. The
 download holds the parameters of the curves on the page.
+
+Latency (``benchmarks/bench_app.py``): a change calls back at once (Panel's 50 ms wait to
+merge bursts is off); the runs go off the event loop and a change during a run is merged
+into one next run with the latest values, so a dragged slider never queues a backlog; the
+curves, the table and the widgets reach the browser in one batched message.
 """
 
 from __future__ import annotations
@@ -26,8 +31,9 @@ from __future__ import annotations
 import io
 import math
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 from .components.gap_sensor import reference_gap_m
@@ -177,15 +183,31 @@ def metrics_rows(results: dict[str, SimulationResult]) -> list[dict[str, str]]:
     return rows
 
 
-_POOL = ThreadPoolExecutor(max_workers=len(MODELS), thread_name_prefix="edmsim-app")
+_POOL = ThreadPoolExecutor(max_workers=len(MODELS), thread_name_prefix="edmsim-app-model")
 """Runs the linear and the nonlinear model of one change in parallel (shared by the sessions)."""
+_RUNS = ThreadPoolExecutor(max_workers=4, thread_name_prefix="edmsim-app-run")
+"""Waits for a change's models off the server's event loop (one thread per session's run in flight)."""
+
+
+def _simulate_models(params: SystemParams, experiment: str, models: list[Model]) -> dict[str, SimulationResult]:
+    """Each of ``models`` run on ``experiment``, side by side (the compiled kernels release the GIL)."""
+    runs = [_POOL.submit(simulate, params, experiment, model) for model in models]
+    return {model: run.result() for model, run in zip(models, runs, strict=True)}
+
+
+def _without_debounce(widget: Any) -> None:
+    """Let ``widget``'s browser changes call back at once. Panel otherwise waits 50 ms
+    (``Syncable._debounce``) after a browser change to merge a burst; the page merges bursts
+    itself (:meth:`Playground.update`), so the wait would only add latency."""
+    widget._debounce = 0
 
 
 class Playground:
     """The page: widgets, the two plots (tracked signal and voltage command against time,
     linear dashed and nonlinear solid), the metrics table, the message line and the
     download. :meth:`update` is the callback every widget triggers; ``last_update_s`` is
-    its wall time (simulations and redraw), which ``benchmarks/bench_app.py`` reads."""
+    the wall time from a change to its redraw (simulations, waiting for the server's next
+    tick and the redraw), which the page shows and ``benchmarks/bench_app.py`` reads."""
 
     def __init__(self, base: SystemParams | None = None) -> None:
         import panel as pn
@@ -233,8 +255,14 @@ class Playground:
             plot.legend.location = "top_right"
         self.params = self.base
         self.last_update_s = 0.0
+        self._running = self._stale = False
         for widget in (*self.sliders.values(), self.experiment, self.models, self.kind):
             widget.param.watch(self.update, "value")
+        for slider in self.sliders.values():  # the box and the slider inside each
+            _without_debounce(slider._value_edit)
+            _without_debounce(slider._slider)
+        for choice in (self.experiment, self.models, self.kind):
+            _without_debounce(choice)
         self.update()
 
     def changed(self) -> dict[str, float | None]:
@@ -243,29 +271,65 @@ class Playground:
 
     def update(self, *_: Any) -> None:
         """Rebuild the parameters from the widgets, re-simulate each chosen model and redraw;
-        a refused value or a failed run shows its one-sentence message instead."""
+        a refused value or a failed run shows its one-sentence message instead.
+
+        Served, the models run off the event loop, so the page's next changes arrive while they
+        run; a change during a run only marks it stale, and when the run has been drawn, one
+        new run takes the widgets' latest values (a dragged slider never queues a backlog).
+        Without a server (a script, the tests) the call returns when the page is redrawn."""
+        import panel as pn
+
+        if self._running:
+            self._stale = True
+            return
+        self._stale = False
         start = time.perf_counter()
+        experiment, kind = self.experiment.value, self.kind.value
         try:
-            params = page_params(build_params(self.base, self.kind.value, self.changed()), self.experiment.value)
+            params = page_params(build_params(self.base, kind, self.changed()), experiment)
             if not self.models.value:
                 raise ParameterError("models = [] is not allowed: choose linear, nonlinear or both.")
-            chosen = [m for m in MODELS if m in self.models.value]
-            # the kernels release the GIL: the models integrate side by side
-            runs = [_POOL.submit(simulate, params, self.experiment.value, m) for m in chosen]
-            results: dict[str, SimulationResult] = {m: run.result() for m, run in zip(chosen, runs, strict=True)}
-        except (ParameterError, SimulationError) as err:
-            self.message.object = str(err)
-            self.message.visible = True
-            self.last_update_s = time.perf_counter() - start
+        except ParameterError as err:
+            self._show_error(err, start)
             return
-        self.params = params
-        self._redraw(results)
-        for path, widget in self.sliders.items():
-            widget.disabled = not acts_on(path, self.experiment.value, self.kind.value)
-        self.message.visible = False
-        self.message.object = ""
+        job = _RUNS.submit(_simulate_models, params, experiment, [m for m in MODELS if m in self.models.value])
+        finish = partial(self._finish, start, params, experiment, kind, job)
+        doc = pn.state.curdoc
+        if doc is None or doc.session_context is None:
+            finish()
+            return
+        self._running = True
+        job.add_done_callback(lambda _: doc.add_next_tick_callback(finish))  # thread-safe in Bokeh
+
+    def _finish(self, start: float, params: SystemParams, experiment: str, kind: str,
+                job: Future[dict[str, SimulationResult]]) -> None:
+        """Draw ``job``'s runs of ``params`` in one batch (or show its failure), then start the
+        run a change during it asked for."""
+        import panel as pn
+
+        self._running = False
+        try:
+            results = job.result()
+        except SimulationError as err:
+            self._show_error(err, start)
+        else:
+            with pn.io.hold():  # one message to the browser for the curves, the table and the widgets
+                self.params = params
+                self._redraw(results)
+                for path, widget in self.sliders.items():
+                    widget.disabled = not acts_on(path, experiment, kind)
+                self.message.visible = False
+                self.message.object = ""
+                self.last_update_s = time.perf_counter() - start
+                self.status.object = f"Simulated {', '.join(results)} in {1e3 * self.last_update_s:.0f} ms."
+        if self._stale:
+            self.update()
+
+    def _show_error(self, err: Exception, start: float) -> None:
+        """Show ``err``'s sentence; the last good curves stay."""
+        self.message.object = str(err)
+        self.message.visible = True
         self.last_update_s = time.perf_counter() - start
-        self.status.object = f"Simulated {', '.join(results)} in {1e3 * self.last_update_s:.0f} ms."
 
     def _redraw(self, results: dict[str, SimulationResult]) -> None:
         import pandas as pd
