@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 import math
 import socket
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +95,45 @@ def test_moving_kp_redraws_both_models_and_the_table(page: Playground) -> None:
                    for m in ("linear", "nonlinear"))
     finally:
         page.sliders["controller.kp_v_per_m"].value = page.initial["controller.kp_v_per_m"]
+
+
+class _ServedDoc:
+    """What :meth:`Playground.update` needs of a served document: a session, and a next tick
+    whose callbacks this test runs itself."""
+
+    session_context = object()
+
+    def __init__(self) -> None:
+        self.ticks: list[Callable[[], None]] = []
+
+    def add_next_tick_callback(self, callback: Callable[[], None]) -> None:
+        self.ticks.append(callback)
+
+
+def test_served_changes_during_a_run_merge_into_one_run_of_the_last_values(preset: SystemParams,
+                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """Served, a run goes off the event loop and a change during it only marks it stale;
+    its redraw is followed by one run of the widgets' latest values, not one per change."""
+    import panel as pn
+
+    page = Playground(preset)
+    kp = page.sliders["controller.kp_v_per_m"]
+    doc, drawn = _ServedDoc(), page.params
+    with monkeypatch.context() as served:
+        served.setattr(type(pn.state), "curdoc", property(lambda _: doc))
+        kp.value = 2e5  # starts a run
+        kp.value = 3e5  # during it: merged ...
+        kp.value = 4e5  # ... into one run of the last value
+        assert page.params is drawn  # nothing drawn while the run is in flight
+        deadline = time.monotonic() + 60
+        while not doc.ticks and time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert len(doc.ticks) == 1
+    doc.ticks.pop()()  # the server's next tick: draws the first run, then runs the last values (unserved)
+    assert page.params == page_params(build_params(preset, "pid", {"controller.kp_v_per_m": 4e5}), "edm")
+    expected = simulate(page.params, "edm", "nonlinear")["gap_m"] * 1e6  # µm, as drawn
+    assert np.array_equal(page.sources["nonlinear"].data["y"], expected)
+    assert not doc.ticks and not page.message.visible
 
 
 def test_the_downloaded_toml_runs_with_simulate_config_and_gives_the_pages_metrics(page: Playground,
