@@ -19,7 +19,7 @@ from click.testing import CliRunner
 pytest.importorskip("panel")
 
 from edmsim import SystemParams, load_config, simulate
-from edmsim.app import PLOT_ROWS, SLIDERS, Playground, build_params, page_params, slider_value
+from edmsim.app import PLOT_ROWS, REDRAW_PAUSE_MS, SLIDERS, Playground, build_params, page_params, slider_value
 from edmsim.cli import main
 from edmsim.components.gap_sensor import reference_gap_m
 from edmsim.report import format_metric
@@ -109,6 +109,10 @@ class _ServedDoc:
     def add_next_tick_callback(self, callback: Callable[[], None]) -> None:
         self.ticks.append(callback)
 
+    def add_timeout_callback(self, callback: Callable[[], None], timeout_ms: int) -> None:
+        assert timeout_ms == REDRAW_PAUSE_MS
+        self.ticks.append(callback)
+
 
 def test_served_changes_during_a_run_merge_into_one_run_of_the_last_values(preset: SystemParams,
                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
@@ -121,7 +125,7 @@ def test_served_changes_during_a_run_merge_into_one_run_of_the_last_values(prese
     doc, drawn = _ServedDoc(), page.params
     with monkeypatch.context() as served:
         served.setattr(type(pn.state), "curdoc", property(lambda _: doc))
-        kp.value = 2e5  # starts a run
+        kp.value = 2.5e5  # starts a run (the preset has 2e5)
         kp.value = 3e5  # during it: merged ...
         kp.value = 4e5  # ... into one run of the last value
         assert page.params is drawn  # nothing drawn while the run is in flight
@@ -129,7 +133,9 @@ def test_served_changes_during_a_run_merge_into_one_run_of_the_last_values(prese
         while not doc.ticks and time.monotonic() < deadline:
             time.sleep(0.01)
     assert len(doc.ticks) == 1
-    doc.ticks.pop()()  # the server's next tick: draws the first run, then runs the last values (unserved)
+    doc.ticks.pop()()  # the server's next tick: draws the first run
+    assert page.params.controller.kp_v_per_m == 2.5e5 and len(doc.ticks) == 1  # the pause before the next
+    doc.ticks.pop()()  # after the pause: runs the last values (now unserved, so it redraws at once)
     assert page.params == page_params(build_params(preset, "pid", {"controller.kp_v_per_m": 4e5}), "edm")
     expected = simulate(page.params, "edm", "nonlinear")["gap_m"] * 1e6  # µm, as drawn
     assert np.array_equal(page.sources["nonlinear"].data["y"], expected)

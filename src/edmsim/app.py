@@ -22,8 +22,9 @@ download holds the parameters of the curves on the page.
 
 Latency (``benchmarks/bench_app.py``): a change calls back at once (Panel's 50 ms wait to
 merge bursts is off); the runs go off the event loop and a change during a run is merged
-into one next run with the latest values, so a dragged slider never queues a backlog; the
-curves, the table and the widgets reach the browser in one batched message.
+into one next run with the latest values, which starts :data:`REDRAW_PAUSE_MS` after the
+redraw, so a dragged slider queues no backlog; the curves, the table and the widgets reach
+the browser in one batched message.
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ from .result import SimulationError, SimulationResult
 from .units import display
 
 __all__ = [
-    "PLOT_ROWS", "SLIDERS", "Playground", "Slider", "acts_on", "build_params", "metrics_rows", "page_params", "serve",
-    "slider_value", "warm",
+    "PLOT_ROWS", "REDRAW_PAUSE_MS", "SLIDERS", "Playground", "Slider", "acts_on", "build_params", "metrics_rows",
+    "page_params", "serve", "slider_value", "warm",
 ]
 
 MODELS: tuple[Model, ...] = ("linear", "nonlinear")
@@ -195,6 +196,13 @@ def _simulate_models(params: SystemParams, experiment: str, models: list[Model])
     return {model: run.result() for model, run in zip(models, runs, strict=True)}
 
 
+REDRAW_PAUSE_MS = 50
+"""While changes keep coming (a dragged slider), a run's redraw and the start of the next run
+are this far apart: the browser's time to take in and paint one redraw (30 to 50 ms measured
+in headless Chromium on a loaded 2-core machine), so redraws never queue up in the browser.
+A single change is drawn as soon as its run ends."""
+
+
 def _without_debounce(widget: Any) -> None:
     """Let ``widget``'s browser changes call back at once. Panel otherwise waits 50 ms
     (``Syncable._debounce``) after a browser change to merge a burst; the page merges bursts
@@ -274,8 +282,9 @@ class Playground:
         a refused value or a failed run shows its one-sentence message instead.
 
         Served, the models run off the event loop, so the page's next changes arrive while they
-        run; a change during a run only marks it stale, and when the run has been drawn, one
-        new run takes the widgets' latest values (a dragged slider never queues a backlog).
+        run; a change during a run only marks it stale, and after the run has been drawn (and
+        :data:`REDRAW_PAUSE_MS`), one new run takes the widgets' latest values (a dragged
+        slider queues no backlog on the server nor in the browser).
         Without a server (a script, the tests) the call returns when the page is redrawn."""
         import panel as pn
 
@@ -293,21 +302,21 @@ class Playground:
             self._show_error(err, start)
             return
         job = _RUNS.submit(_simulate_models, params, experiment, [m for m in MODELS if m in self.models.value])
-        finish = partial(self._finish, start, params, experiment, kind, job)
         doc = pn.state.curdoc
         if doc is None or doc.session_context is None:
-            finish()
+            self._finish(start, params, experiment, kind, job)
             return
         self._running = True
+        finish = partial(self._finish, start, params, experiment, kind, job, doc)
         job.add_done_callback(lambda _: doc.add_next_tick_callback(finish))  # thread-safe in Bokeh
 
     def _finish(self, start: float, params: SystemParams, experiment: str, kind: str,
-                job: Future[dict[str, SimulationResult]]) -> None:
-        """Draw ``job``'s runs of ``params`` in one batch (or show its failure), then start the
-        run a change during it asked for."""
+                job: Future[dict[str, SimulationResult]], doc: Any = None) -> None:
+        """Draw ``job``'s runs of ``params`` in one batch (or show its failure). If a change
+        came during the run (served, on ``doc``), the run of the latest values starts
+        :data:`REDRAW_PAUSE_MS` later, and changes until then merge into it."""
         import panel as pn
 
-        self._running = False
         try:
             results = job.result()
         except SimulationError as err:
@@ -323,7 +332,14 @@ class Playground:
                 self.last_update_s = time.perf_counter() - start
                 self.status.object = f"Simulated {', '.join(results)} in {1e3 * self.last_update_s:.0f} ms."
         if self._stale:
-            self.update()
+            doc.add_timeout_callback(self._resume, REDRAW_PAUSE_MS)
+        else:
+            self._running = False
+
+    def _resume(self) -> None:
+        """Run the latest values after a burst's pause (:meth:`_finish`)."""
+        self._running = False
+        self.update()
 
     def _show_error(self, err: Exception, start: float) -> None:
         """Show ``err``'s sentence; the last good curves stay."""
