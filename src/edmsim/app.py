@@ -198,9 +198,9 @@ def _simulate_models(params: SystemParams, experiment: str, models: list[Model])
 
 REDRAW_PAUSE_MS = 50
 """While changes keep coming (a dragged slider), a run's redraw and the start of the next run
-are this far apart: the browser's time to take in and paint one redraw (30 to 50 ms measured
-in headless Chromium on a loaded 2-core machine), so redraws never queue up in the browser.
-A single change is drawn as soon as its run ends."""
+are this far apart: about the browser's time to take in and paint one redraw (30 to 50 ms
+measured in headless Chromium on a loaded 2-core machine), so it is not sent redraws faster
+than it draws them. A single change is drawn as soon as its run ends."""
 
 
 def _without_debounce(widget: Any) -> None:
@@ -284,7 +284,7 @@ class Playground:
         Served, the models run off the event loop, so the page's next changes arrive while they
         run; a change during a run only marks it stale, and after the run has been drawn (and
         :data:`REDRAW_PAUSE_MS`), one new run takes the widgets' latest values (a dragged
-        slider queues no backlog on the server nor in the browser).
+        slider queues no backlog of runs).
         Without a server (a script, the tests) the call returns when the page is redrawn."""
         import panel as pn
 
