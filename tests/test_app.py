@@ -5,6 +5,7 @@ metrics the page shows, and ``edmsim app`` refuses a port in use in one sentence
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 import socket
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from tornado.ioloop import IOLoop
 
 pytest.importorskip("panel")
 
@@ -129,9 +131,9 @@ def test_served_changes_during_a_run_merge_into_one_run_of_the_last_values(prese
         kp.value = 3e5  # during it: merged ...
         kp.value = 4e5  # ... into one run of the last value
         assert page.params is drawn  # nothing drawn while the run is in flight
-        deadline = time.monotonic() + 60
+        loop, deadline = IOLoop.current(), time.monotonic() + 60  # the server's event loop
         while not doc.ticks and time.monotonic() < deadline:
-            time.sleep(0.01)
+            loop.run_sync(lambda: asyncio.sleep(0.01))
     assert len(doc.ticks) == 1
     doc.ticks.pop()()  # the server's next tick: draws the first run
     assert page.params.controller.kp_v_per_m == 2.5e5 and len(doc.ticks) == 1  # the pause before the next

@@ -306,9 +306,13 @@ class Playground:
         if doc is None or doc.session_context is None:
             self._finish(start, params, experiment, kind, job)
             return
+        from tornado.ioloop import IOLoop
+
         self._running = True
         finish = partial(self._finish, start, params, experiment, kind, job, doc)
-        job.add_done_callback(lambda _: doc.add_next_tick_callback(finish))  # thread-safe in Bokeh
+        # back on the server's event loop first: a callback added from the run's thread while
+        # Bokeh sets up the page's session can be lost, and the page would wait for it forever
+        IOLoop.current().add_future(job, lambda _: doc.add_next_tick_callback(finish))
 
     def _finish(self, start: float, params: SystemParams, experiment: str, kind: str,
                 job: Future[dict[str, SimulationResult]], doc: Any = None) -> None:
