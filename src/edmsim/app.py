@@ -335,10 +335,11 @@ class Playground:
                 self.message.object = ""
                 self.last_update_s = time.perf_counter() - start
                 self.status.object = f"Simulated {', '.join(results)} in {1e3 * self.last_update_s:.0f} ms."
-        if self._stale:
-            doc.add_timeout_callback(self._resume, REDRAW_PAUSE_MS)
-        else:
-            self._running = False
+        finally:  # even after an unforeseen error (the server logs it), the page takes changes again
+            if self._stale:
+                doc.add_timeout_callback(self._resume, REDRAW_PAUSE_MS)
+            else:
+                self._running = False
 
     def _resume(self) -> None:
         """Run the latest values after a burst's pause (:meth:`_finish`)."""
