@@ -30,7 +30,7 @@ tool is timed the same way), so compilation is excluded; it is measured apart, i
 processes: cold (empty kernel and numba caches) and warm (the caches the cold one filled).
 
 Every tool writes the electrode position on the common 0.1 ms grid (edmsim writes its 23
-signals there). The *end state only* rows time edmsim (two output rows) and the careful
+signals there). The *end state only* rows time edmsim (a row every 0.1 s) and the careful
 LSODA peer (no ``t_eval``) once more without that grid: the cost of the integration alone,
 which is what grows with simulated time in a settled phase; their error is at the end.
 
@@ -63,6 +63,7 @@ DURATIONS_S = (0.2, 2.0, 20.0)
 RTOLS = (1e-6, 1e-8)
 ATOL = 1e-9
 GRID_S = 1e-4
+END_GRID_S = 0.1  # the "end state only" runs: a row every 0.1 s (3 to 201 rows), next to 2 001 to 200 001
 KARNOPP_BAND_RAD_S = 1e-3
 HOLD_TIME_S = 1e-5  # the Karnopp band pulls a held shaft's speed to zero with this time constant (with 1e-4,
 # LSODA stalls at the sticking instant: the speed decays slowly at the band's edge and its finite-difference
@@ -303,7 +304,7 @@ def main() -> None:
                     rows.append((f"python-control {method}", secs, float(np.max(np.abs(z - reference))), ""))
             for name, secs, err, steps in rows:
                 _line(rtol, name, secs, rows[0][1], err, steps)
-            p_end = benchmark_params(duration, rtol).with_values({"solver.output_interval_s": duration})
+            p_end = benchmark_params(duration, rtol).with_values({"solver.output_interval_s": END_GRID_S})
             end_secs, (z_end, stats) = cpu(lambda p=p_end: edmsim_run(p), repeats)
             rhs = careful_rhs(p_ref)
             peer_secs, peer_z = cpu(lambda rhs=rhs, q=p_ref, d=duration, r=rtol: scipy_end(rhs, q, d, r), peer_reps)
