@@ -482,7 +482,7 @@ def _refine(k, stiff, t, h, eta, mode, mem, p, work, g, stats):
             if side > 0:
                 g_hi *= 0.5
             side = 1
-    best = lo if g_lo == 0.0 else hi  # a true step that ends exactly on the surface is the instant itself
+    best = lo if g_lo == 0.0 and lo > 0.0 else hi  # a true step that ends exactly on the surface is the instant
     if last != best:
         stats[ST_RHS] += _trial(stiff, t, best, mode, mem, p, work)
     return best
