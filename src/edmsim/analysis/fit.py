@@ -48,14 +48,13 @@ import numpy as np
 import pandas as pd
 
 from ..batch import simulate_batch
-from ..config import load_config, read_toml, to_toml
+from ..config import read_toml, to_toml
 from ..experiments import EXPERIMENTS, Model, experiment_spec, simulate
 from ..metrics import metric_names
 from ..params import ParameterError, SystemParams, block_fields
-from ..presets import get_preset
 from ..result import SimulationError, SimulationResult, write_atomic, write_json
 from ..units import display
-from .tune import Bound, _bound, _integer, _number, _value, evolve
+from .tune import Bound, _bound, _integer, _number, _spec_model_and_base, _spec_table, _value, evolve
 
 __all__ = [
     "DataSet",
@@ -375,18 +374,9 @@ def parse_fit_spec(doc: dict[str, Any], source: str = "fit spec", root: Path | s
         unknown = set(doc) - {"fit", "parameters", "base", "data", "target"}
         if unknown:
             raise ParameterError(f"unknown table {sorted(unknown)[0]!r}; allowed: fit, parameters, base, data, target.")
-        f = doc.get("fit", {})
-        allowed = {"preset", "config", "model", "generations", "population", "seed", "max_evaluations"}
-        if not isinstance(f, dict) or set(f) - allowed:
-            raise ParameterError(
-                f"[fit] has unknown keys {sorted(set(f) - allowed)}; allowed: {', '.join(sorted(allowed))}."
-            )
-        model = f.get("model", "nonlinear")
-        if model not in ("linear", "nonlinear"):
-            raise ParameterError(f"fit.model = {model!r} is not allowed: choose 'linear' or 'nonlinear'.")
-        if "preset" in f and "config" in f:
-            raise ParameterError("fit.preset and fit.config exclude each other: the config file names its own preset.")
-        base = load_config(Path(root) / f["config"]) if "config" in f else get_preset(f.get("preset", "lee2016"))
+        f = _spec_table(doc, "fit", {"preset", "config", "model", "generations", "population", "seed",
+                                     "max_evaluations"})
+        model, base = _spec_model_and_base("fit", f, root)
         base = base.with_values(doc.get("base", {}))
         free, fixed, times = [], {}, {}
         for path, entry in doc.get("parameters", {}).items():

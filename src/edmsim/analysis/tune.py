@@ -37,7 +37,7 @@ import pandas as pd
 from ..batch import simulate_batch
 from ..components.servo_drive import input_range_v
 from ..config import load_config, read_toml, to_toml
-from ..experiments import experiment_spec, simulate
+from ..experiments import Model, experiment_spec, simulate
 from ..params import ParameterError, SystemParams, block_fields
 from ..presets import get_preset
 from ..result import SimulationResult, write_atomic, write_json
@@ -302,6 +302,31 @@ def _bound(path: str, entry: Any, base: SystemParams) -> Bound:
     return Bound(path, r.low, r.high, r.log)
 
 
+def _spec_table(doc: dict[str, Any], name: str, allowed: set[str]) -> dict[str, Any]:
+    """The spec's ``[name]`` table, refused if it holds a key outside ``allowed``."""
+    table = doc.get(name, {})
+    if not isinstance(table, dict) or set(table) - allowed:
+        raise ParameterError(
+            f"[{name}] has unknown keys {sorted(set(table) - allowed)}; allowed: {', '.join(sorted(allowed))}."
+        )
+    return table
+
+
+def _spec_model_and_base(name: str, table: dict[str, Any], root: Path | str) -> tuple[Model, SystemParams]:
+    """The ``model`` of a ``[tune]`` or ``[fit]`` table and the parameters it starts from: its
+    ``preset`` or its ``config`` file (relative to ``root``), never both."""
+    model = table.get("model", "nonlinear")
+    if model not in ("linear", "nonlinear"):
+        raise ParameterError(f"{name}.model = {model!r} is not allowed: choose 'linear' or 'nonlinear'.")
+    if "preset" in table and "config" in table:
+        raise ParameterError(
+            f"{name}.preset and {name}.config exclude each other: the config file names its own preset."
+        )
+    if "config" in table:
+        return model, load_config(Path(root) / table["config"])
+    return model, get_preset(table.get("preset", "lee2016"))
+
+
 def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path | str = ".") -> TuneSpec:
     """A :class:`TuneSpec` from a parsed TOML document: ``[tune]``, ``[objective]``,
     ``[parameters]``, optional ``[base]`` and ``[spread]``; every error is one sentence."""
@@ -311,26 +336,14 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
             raise ParameterError(
                 f"unknown table {sorted(unknown)[0]!r}; allowed: tune, objective, parameters, base, spread."
             )
-        t = doc.get("tune", {})
-        allowed = {"experiment", "model", "preset", "config", "controller", "generations", "population", "seed",
-                   "robust_samples", "robust", "max_tail_swing_m"}
-        if not isinstance(t, dict) or set(t) - allowed:
-            raise ParameterError(
-                f"[tune] has unknown keys {sorted(set(t) - allowed)}; allowed: {', '.join(sorted(allowed))}."
-            )
+        t = _spec_table(doc, "tune", {"experiment", "model", "preset", "config", "controller", "generations",
+                                      "population", "seed", "robust_samples", "robust", "max_tail_swing_m"})
         experiment = t.get("experiment", "edm")
         if experiment not in ("servo", "edm"):
             raise ParameterError(
                 f"tune.experiment = {experiment!r} is not allowed: choose 'servo' or 'edm' (a closed loop)."
             )
-        model = t.get("model", "nonlinear")
-        if model not in ("linear", "nonlinear"):
-            raise ParameterError(f"tune.model = {model!r} is not allowed: choose 'linear' or 'nonlinear'.")
-        if "preset" in t and "config" in t:
-            raise ParameterError(
-                "tune.preset and tune.config exclude each other: the config file names its own preset."
-            )
-        base = load_config(Path(root) / t["config"]) if "config" in t else get_preset(t.get("preset", "lee2016"))
+        model, base = _spec_model_and_base("tune", t, root)
         if "controller" in t:
             base = base.with_values({"controller.kind": t["controller"]})
         base = base.with_values(doc.get("base", {}))
