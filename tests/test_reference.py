@@ -63,23 +63,7 @@ def _after_backlash_impacts(ref: np.ndarray, params: SystemParams) -> np.ndarray
     return near
 
 
-_IMPACT_TIMING = pytest.mark.xfail(
-    strict=True,
-    reason="known defect: the electrode speed in the output row just after a backlash contact onset (11.5 ms) "
-    "errs 230 rtol against the 30 allowed; positions and every speed away from impacts stay within their bounds. "
-    "Measured: the error does not follow rtol (193 rtol at 1e-7, 1.1 at 1e-8, 5980 at 1e-9), the dense output's "
-    "order (cubic or quartic) does not change it, and it vanishes with max_step_s 1e-5 (2.7 rtol) or 2e-6 "
-    "(0.03). Our reading, not proven: the contact instant located from long steps; the tolerance on the two "
-    "angles (0.12 and 1.18 rad there) allows gear-deflection errors of order rtol x angle, which shift the "
-    "instant at which the deflection reaches the 1.75 mrad backlash. Not fixed.",
-)
-
-
-@pytest.mark.parametrize(
-    ("experiment", "model"),
-    [pytest.param(e, m, marks=_IMPACT_TIMING) if (e, m) == ("servo", "nonlinear") else (e, m) for e, m in CASES],
-    ids=[f"{e}-{m}" for e, m in CASES],
-)
+@pytest.mark.parametrize(("experiment", "model"), CASES, ids=[f"{e}-{m}" for e, m in CASES])
 def test_fast_solver_agrees_with_the_reference_within_its_tolerance(
     preset: SystemParams, references: dict, experiment: str, model: str
 ) -> None:
@@ -91,7 +75,9 @@ def test_fast_solver_agrees_with_the_reference_within_its_tolerance(
       acceleration jumps, and an impact instant off by dt leaves a speed error of the jump
       times dt that the contact damping wipes out only with time constant J_l / c. The
       instant is therefore refined on true steps, not left where a long step's interpolant
-      put it.
+      put it. (The electrode speed after a contact onset erred 230 rtol here, and did not
+      follow rtol, while the contact's pushing-only clip was a kink inside the contact mode;
+      with the clip a mode change it errs 1.9 rtol, and 5.5, 10.7 and 11.1 at rtol 1e-7 to 1e-9.)
     """
     rtol = 1e-6
     params = preset.model(model)

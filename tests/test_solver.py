@@ -21,7 +21,16 @@ from scipy import signal
 
 from edmsim import SystemParams
 from edmsim.components.controllers.pid import IN_HOLD
-from edmsim.components.servo_drive import BL_GAP, BL_NEG, BL_POS, FR_POS, FR_STUCK, input_range_v
+from edmsim.components.servo_drive import (
+    BL_GAP,
+    BL_NEG,
+    BL_POS,
+    BL_UNLOADED_NEG,
+    BL_UNLOADED_POS,
+    FR_POS,
+    FR_STUCK,
+    input_range_v,
+)
 from edmsim.experiments import system_for
 from edmsim.solver.status import STATUS_MAX_STEPS, STATUS_OK
 
@@ -348,6 +357,29 @@ def test_steady_drive_deflects_the_gear_contact_by_torque_over_stiffness(
     assert column(out, "elastic_energy_j")[-1] == pytest.approx(
         0.5 * k_c * (lead - b) ** 2, rel=2e-3
     )
+
+
+def test_a_loaded_flank_pushes_and_an_unloaded_one_would_pull(preset: SystemParams) -> None:
+    """The contact is pushing-only (Fig. 6b): the Kelvin-Voigt torque ``k (phi -+ b) + c
+    dphi/dt`` pushes the flank at every output row in contact, and would pull it, with the
+    flank still overlapped, at every row unloaded. The closed-loop servo has both: impacts,
+    and a gear that separates faster than its spring relaxes."""
+    params = preset
+    out = run(params, "servo", 1.0, rtol=1e-8, output_interval_s=1e-5)
+    bl, n, r = params.backlash, params.drivetrain.gear_ratio, screw_radius_m(params)
+    screw_angle = (params.experiment.initial_electrode_position_m - column(out, "electrode_position_m")) / r
+    phi = column(out, "motor_angle_rad") / n - screw_angle
+    dphi = column(out, "motor_speed_rad_s") / n - column(out, "screw_speed_rad_s")
+    mode = column(out, "backlash_mode")
+    for loaded, unloaded, flank in (
+        (BL_POS, BL_UNLOADED_POS, bl.half_width_rad), (BL_NEG, BL_UNLOADED_NEG, -bl.half_width_rad)
+    ):
+        side = math.copysign(1.0, flank)
+        push = side * (bl.contact_stiffness_nm_per_rad * (phi - flank) + bl.contact_damping_nm_s_per_rad * dphi)
+        assert np.any(mode == loaded) and np.any(mode == unloaded), "precondition: both phases on this flank"
+        assert np.all(push[mode == loaded] >= -1e-12)
+        assert np.all(push[mode == unloaded] <= 1e-12)
+        assert np.all(side * (phi - flank)[mode == unloaded] > 0.0)
 
 
 # --- lead screw ----------------------------------------------------------------------------------

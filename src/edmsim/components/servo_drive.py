@@ -22,7 +22,12 @@ saturation, friction curve) are the functions of :mod:`edmsim.components.nonline
 Every jump of the dynamics is a mode change: the slip direction or the stuck state, the
 backlash gap or a contact side, the electrode free or on the workpiece; so is every kink of
 the amplifier (the command entering or leaving the dead band or the rail), so that no step
-straddles one (a kink there cost the pulse-level runs a third of their steps in rejections).
+straddles one (a kink there cost the pulse-level runs a third of their steps in rejections),
+and the contact's pushing-only clip: a flank still overlapped whose Kelvin-Voigt force
+``k (phi - b) + c dphi/dt`` would pull is *unloaded* (no torque) until that force pushes
+again. Inside a mode the right-hand side is smooth, so that the Rodas4 Jacobian's
+difference quotients never straddle the clip (they did while a separating gear held a
+nearly zero force, and Rodas4 then needed sub-microsecond steps).
 Electrode position
 ``z = z0 - (p / 2 pi) theta_screw``: positive rotation feeds towards the workpiece.
 
@@ -88,14 +93,14 @@ I, WM, THM, WS, THS, EIN, ECU, EFR, ECT, EIMP = slots(STATES, *(s.name for s in 
 
 MODES = (
     Mode("friction", ("free", "sliding +", "sliding -", "stuck")),
-    Mode("backlash", ("rigid", "gap", "contact +", "contact -")),
+    Mode("backlash", ("rigid", "gap", "contact +", "contact -", "unloaded +", "unloaded -")),
     Mode("stop", ("no workpiece", "gap open", "on the workpiece")),
     Mode("guideway", ("free", "sliding +", "sliding -", "stuck")),
     Mode("amplifier", ("linear", "dead band", "linear +", "linear -", "rail +", "rail -")),
 )
 M_FRICTION, M_BACKLASH, M_STOP, M_GUIDE, M_AMP = slots(MODES, "friction", "backlash", "stop", "guideway", "amplifier")
 FR_FREE, FR_POS, FR_NEG, FR_STUCK = 0, 1, 2, 3
-BL_RIGID, BL_GAP, BL_POS, BL_NEG = 0, 1, 2, 3
+BL_RIGID, BL_GAP, BL_POS, BL_NEG, BL_UNLOADED_POS, BL_UNLOADED_NEG = 0, 1, 2, 3, 4, 5
 ST_NONE, ST_FREE, ST_BLOCKED = 0, 1, 2
 AMP_LINEAR, AMP_DEAD, AMP_POS, AMP_NEG, AMP_RAIL_POS, AMP_RAIL_NEG = 0, 1, 2, 3, 4, 5
 
@@ -103,14 +108,16 @@ GUARDS = (
     Guard("friction", "slip speed (sliding) or breakaway margin (stuck)"),
     Guard("backlash_pos", "positive flank of the backlash gap", same_surface=True),
     Guard("backlash_neg", "negative flank of the backlash gap", same_surface=True),
+    Guard("contact_force", "pushing force of the gear contact (loaded) or the force it lacks to push (unloaded)",
+          same_surface=True, kink=True),
     Guard("stop", "gap (free) or pushing force (on the workpiece)"),
     Guard("guideway", "screw slip speed (sliding) or guideway breakaway margin (stuck)"),
     Guard("amplifier", "distance of the command to the edges of its amplifier region (dead band, rail)",
           same_surface=True, kink=True),
 )
 N_GUARDS = len(GUARDS)
-G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_STOP, G_GUIDE, G_AMP = slots(
-    GUARDS, "friction", "backlash_pos", "backlash_neg", "stop", "guideway", "amplifier"
+G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_CONTACT, G_STOP, G_GUIDE, G_AMP = slots(
+    GUARDS, "friction", "backlash_pos", "backlash_neg", "contact_force", "stop", "guideway", "amplifier"
 )
 
 SIGNALS = (
@@ -132,7 +139,7 @@ SIGNALS = (
     Signal("elastic_energy_j", "elastic energy in the gear contact"),
     Signal("potential_energy_j", "potential energy of the ram's weight, from the start"),
     Signal("friction_mode", "0 free, 1 sliding +, 2 sliding -, 3 stuck"),
-    Signal("backlash_mode", "0 rigid, 1 gap, 2 contact +, 3 contact -"),
+    Signal("backlash_mode", "0 rigid, 1 gap, 2 contact +, 3 contact -, 4 unloaded +, 5 unloaded -"),
     Signal("stop_mode", "0 no workpiece, 1 gap open, 2 on the workpiece"),
     Signal("guideway_mode", "0 free, 1 sliding +, 2 sliding -, 3 stuck"),
     Signal("amplifier_mode", "0 linear, 1 dead band, 2 linear +, 3 linear -, 4 rail +, 5 rail -"),
@@ -277,19 +284,31 @@ def amplifier_voltage(u_cmd, m, p):
 
 
 @jit
-def contact_torque(x, m, p):
-    """Gear contact torque at the screw and its damping loss power (pushing-only Kelvin-Voigt)."""
-    bm = m[M_BACKLASH]
-    if bm != BL_POS and bm != BL_NEG:
-        return 0.0, 0.0
+def overlapped(m):
+    """True while a flank is overlapped (loaded or unloaded contact)."""
+    return m[M_BACKLASH] >= BL_POS
+
+
+@jit
+def contact_force(x, m, p):
+    """The Kelvin-Voigt torque ``k (phi -+ b) + c dphi/dt`` of the overlapped flank (Fig. 6b,
+    unclipped) and that flank's deflection."""
     phi = x[THM] / p[N] - x[THS]
+    flank = p[BL_B] if m[M_BACKLASH] in (BL_POS, BL_UNLOADED_POS) else -p[BL_B]
+    defl = phi - flank
+    return p[BL_K] * defl + p[BL_C] * (x[WM] / p[N] - x[WS]), defl
+
+
+@jit
+def contact_torque(x, m, p):
+    """Gear contact torque at the screw and the loss power of the contact (pushing-only
+    Kelvin-Voigt): the flank's force while loaded, none while unloaded, where the elastic
+    energy ``k defl^2 / 2`` that the separating flank gives up is lost."""
+    if not overlapped(m):
+        return 0.0, 0.0
+    force, defl = contact_force(x, m, p)
     dphi = x[WM] / p[N] - x[WS]
-    if bm == BL_POS:
-        defl = phi - p[BL_B]
-        tc = max(p[BL_K] * defl + p[BL_C] * dphi, 0.0)
-    else:
-        defl = phi + p[BL_B]
-        tc = min(p[BL_K] * defl + p[BL_C] * dphi, 0.0)
+    tc = force if m[M_BACKLASH] in (BL_POS, BL_NEG) else 0.0
     return tc, tc * dphi - p[BL_K] * defl * dphi
 
 
@@ -421,10 +440,15 @@ def guards(t, x, m, c, p, u_cmd, w, g):
         if bm == BL_GAP:
             g[G_BACKLASH_POS] = p[BL_B] - phi
             g[G_BACKLASH_NEG] = phi + p[BL_B]
-        elif bm == BL_POS:
+        elif bm in (BL_POS, BL_UNLOADED_POS):
             g[G_BACKLASH_POS] = phi - p[BL_B]
         else:
             g[G_BACKLASH_NEG] = -(phi + p[BL_B])
+        if bm >= BL_POS:  # loaded: the force that pushes the flank; unloaded: the force it lacks to push
+            push = contact_force(x, m, p)[0]
+            if bm in (BL_NEG, BL_UNLOADED_NEG):
+                push = -push
+            g[G_CONTACT] = push if bm <= BL_NEG else -push
     if m[M_STOP] == ST_FREE:
         g[G_STOP] = electrode_position(x, p) - w
     elif blocked:
@@ -483,6 +507,9 @@ def transition(k, t, x, m, c, p, u_cmd, w):
         m[M_BACKLASH] = BL_POS if m[M_BACKLASH] == BL_GAP else BL_GAP
     elif k == G_BACKLASH_NEG:
         m[M_BACKLASH] = BL_NEG if m[M_BACKLASH] == BL_GAP else BL_GAP
+    elif k == G_CONTACT:
+        bm = m[M_BACKLASH]  # a flank loses or regains its load: contact +- <-> unloaded +-
+        m[M_BACKLASH] = bm + (BL_UNLOADED_POS - BL_POS) if bm <= BL_NEG else bm - (BL_UNLOADED_POS - BL_POS)
     elif k == G_STOP:
         if m[M_STOP] == ST_FREE:  # electrode reaches the workpiece: inelastic stop
             _stop_shaft(x, m, p, False, True)
@@ -536,7 +563,7 @@ def record(t, x, m, c, p, u_cmd, w, row):
     row[S_EKIN] = kinetic_energy(x, m, p)
     row[S_EMAG] = 0.5 * p[LA] * x[I] ** 2
     eel = 0.0
-    if m[M_BACKLASH] == BL_POS or m[M_BACKLASH] == BL_NEG:
+    if overlapped(m):
         defl = abs(x[THM] / p[N] - x[THS]) - p[BL_B]
         if defl > 0.0:
             eel = 0.5 * p[BL_K] * defl * defl
