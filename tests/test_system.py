@@ -107,6 +107,49 @@ def test_the_system_functions_fill_every_slot(experiment: str) -> None:
     assert np.all(np.isfinite(dx)) and np.all(np.isfinite(g)) and np.all(np.isfinite(out))
 
 
+SMOOTH_CASES = [
+    ("open-loop", "pid", "average"), ("servo", "pid", "average"), ("edm", "pid", "average"), ("edm", "pid", "pulse"),
+    ("servo", "compensated_pid", "average"), ("servo", "sliding_mode", "average"), ("servo", "fuzzy", "average"),
+]
+
+
+def _scaled_jacobian(system: System, t: float, x: np.ndarray, mode: np.ndarray, mem: np.ndarray, p: np.ndarray,
+                     delta: float) -> np.ndarray:
+    """Forward differences of the right-hand side in the held modes, increments ``delta``
+    relative to each state or its scale (as the stiff solver's), scaled by the state scales."""
+    mod, scales, n = system.module, system.state_scales, system.n_states
+    f0, f1, jac = np.zeros(n), np.zeros(n), np.zeros((n, n))
+    mod.rhs(t, x, mode, mem, p, f0)
+    for j in range(n):
+        shifted = x.copy()
+        shifted[j] += delta * max(abs(x[j]), scales[j])
+        mod.rhs(t, shifted, mode, mem, p, f1)
+        jac[:, j] = (f1 - f0) / (shifted[j] - x[j])
+    return jac * scales[None, :] / scales[:, None]
+
+
+@pytest.mark.parametrize(("experiment", "controller", "process"), SMOOTH_CASES)
+def test_inside_a_mode_the_right_hand_side_is_smooth(experiment: str, controller: str, process: str) -> None:
+    """Every kink and jump is a mode change, so the right-hand side with the modes held is
+    smooth and Rodas4's difference Jacobian is its slope. Along the first second of the
+    nonlinear run, increments 100 times apart give Jacobians within 1 % of the largest
+    (scaled) entry. An increment that straddles a kink shows as an O(1) difference: the gear
+    contact's pushing-only clip gave up to 0.93 and the compensated PID's saturations 4.5
+    before they became modes; smooth nonlinearity stays below 3e-4 (eq. 6's delta^6.57)."""
+    params = lee2016().with_values({"controller.kind": controller, "process.model": process})
+    system = system_for(experiment, controller, process)
+    p = system.pack(params)
+    worst = 0.0
+    for t in np.arange(1, 101) * 0.01:
+        x = system.run(p, t, params.solver.replace(output_interval_s=0.01)).x_end
+        mode, mem = np.zeros(max(system.n_modes, 1), np.int64), np.zeros(max(system.n_memory, 1))
+        assert system.module.start(x, mode, mem, p, np.zeros(max(system.n_guards, 1)))
+        coarse = _scaled_jacobian(system, t, x, mode, mem, p, 1.5e-6)
+        fine = _scaled_jacobian(system, t, x, mode, mem, p, 1.5e-8)
+        worst = max(worst, float(np.max(np.abs(coarse - fine)) / np.max(np.abs(fine))))
+    assert worst <= 1e-2
+
+
 def test_slot_constants_follow_the_declaration_by_name() -> None:
     states = (State("a_m", "a"), State("b_m", "b"))
     assert slots(states, "b_m", "a_m") == (1, 0)

@@ -8,7 +8,10 @@ import math
 
 from .._jit import jit
 
-__all__ = ["dead_zone", "saturation", "kinetic_friction_nm", "backlash_play"]
+__all__ = [
+    "dead_zone", "saturation", "kinetic_friction_nm", "backlash_play", "SAT_BELOW", "SAT_LINEAR", "SAT_ABOVE",
+    "unit_saturation_region", "unit_saturation_held", "unit_saturation_margin", "unit_saturation_across",
+]
 
 
 @jit
@@ -33,6 +36,49 @@ def saturation(x: float, limit: float) -> float:
     24.0
     """
     return min(max(x, -limit), limit)
+
+
+# The regions of the unit saturation sat(v / band, 1), for a component that holds one as a mode
+# (so that a step never straddles its kinks at v = -band and v = +band).
+SAT_BELOW, SAT_LINEAR, SAT_ABOVE = 0, 1, 2
+
+
+@jit
+def unit_saturation_region(v: float, band: float) -> int:
+    """The region of ``sat(v / band, 1)`` that holds ``v`` (an edge belongs to the linear one)."""
+    if v > band:
+        return SAT_ABOVE
+    if v < -band:
+        return SAT_BELOW
+    return SAT_LINEAR
+
+
+@jit
+def unit_saturation_held(v: float, band: float, region: int) -> float:
+    """``sat(v / band, 1)`` with its region held: -1, ``v / band`` or +1, smooth in ``v``."""
+    if region == SAT_ABOVE:
+        return 1.0
+    if region == SAT_BELOW:
+        return -1.0
+    return v / band
+
+
+@jit
+def unit_saturation_margin(v: float, band: float, region: int) -> float:
+    """How far ``v`` is inside ``region`` (a guard: below zero once it has left)."""
+    if region == SAT_ABOVE:
+        return v - band
+    if region == SAT_BELOW:
+        return -band - v
+    return band - abs(v)
+
+
+@jit
+def unit_saturation_across(v: float, region: int) -> int:
+    """The region beyond the edge of ``region`` that ``v`` is crossing."""
+    if region == SAT_LINEAR:
+        return SAT_ABOVE if v > 0.0 else SAT_BELOW
+    return SAT_LINEAR
 
 
 @jit

@@ -28,6 +28,13 @@ the PID's.
 
 The controller measures the motor speed and angle (an encoder on the motor) and the
 electrode position (a linear scale), as EDM axes have.
+
+Each switch is a mode, as the plant's kinks are (:mod:`..servo_drive`): the regions of the
+three unit saturations (backlash direction, friction command direction, dead-zone inverse)
+and the friction's speed band, whose edge is a jump of the feed-forward. Inside a mode the
+command is smooth, so that no step straddles a kink and the stiff solver's difference
+Jacobian is the command's slope (with the static laws inside, the 0.5 s EDM run took 31 285
+steps and rejected 12 407). A sampled controller applies the static laws at its samples.
 """
 
 from __future__ import annotations
@@ -38,8 +45,16 @@ from typing import TYPE_CHECKING, Literal
 
 from ..._jit import jit
 from ...params import ControllerParams, ParameterError, _num, _rule
-from ..base import Component, Guard, Input, Signal, slots
-from ..nonlinearities import saturation
+from ..base import Component, Guard, Input, Mode, Signal, slots
+from ..nonlinearities import (
+    SAT_ABOVE,
+    SAT_BELOW,
+    SAT_LINEAR,
+    unit_saturation_across,
+    unit_saturation_held,
+    unit_saturation_margin,
+    unit_saturation_region,
+)
 from . import pid
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -93,6 +108,27 @@ PARAMS = (
 )
 
 
+MODES = (
+    *pid.MODES,
+    Mode("backlash_direction", ("-1", "e / band", "+1")),
+    Mode("friction_speed", ("turning -", "in the speed band", "turning +")),
+    Mode("friction_command", ("-1", "u / band", "+1")),
+    Mode("dead_zone_inverse", ("-d", "d u / smoothing", "+d")),
+)
+M_BL, M_FS, M_FC, M_DZ = slots(MODES, "backlash_direction", "friction_speed", "friction_command", "dead_zone_inverse")
+GUARDS = (
+    Guard("integrator", "clamp margin of the compensated command", same_surface=True),
+    Guard("backlash_direction", "the error inside its region of the backlash direction band", same_surface=True,
+          kink=True),
+    Guard("friction_speed", "the motor speed inside its region of the friction speed band", same_surface=True),
+    Guard("friction_command", "the PID sum inside its region of the friction command band", same_surface=True,
+          kink=True),
+    Guard("dead_zone_inverse", "the command inside its region of the dead-zone smoothing", same_surface=True,
+          kink=True),
+)
+G_BL, G_FS, G_FC, G_DZ = slots(GUARDS, "backlash_direction", "friction_speed", "friction_command", "dead_zone_inverse")
+
+
 def pack(params: SystemParams) -> tuple[float, ...]:
     c, fr, dz, m = params.controller, params.friction, params.dead_zone, params.motor
     assert isinstance(c, CompensatedPIDParams)
@@ -122,8 +158,8 @@ COMPONENT = Component(
     params=PARAMS,
     pack=pack,
     states=pid.STATES,
-    modes=pid.MODES,
-    guards=(Guard("integrator", "clamp margin of the compensated command", same_surface=True),),
+    modes=MODES,
+    guards=GUARDS,
     memory=pid.MEMORY,
     time_event=True,
     inputs=(Input("control_error_m"), Input("motor_speed_rad_s"), Input("backlash_deflection_rad")),
@@ -137,58 +173,120 @@ COMPONENT = Component(
 
 
 @jit
-def backlash_correction(e, phi, p):
-    """``r (b d - phi)`` with ``d = sat(e / band)``: the switching inverse on the error."""
+def _correction(e, phi, p, region):
+    """``r (b d - phi)`` with ``d = sat(e / band)`` in ``region``: the switching inverse on the error."""
     if p[BL_ON] < 0.5 or p[BL_B] == 0.0:
         return 0.0
-    return p[SCREW_R] * (p[BL_B] * saturation(e / p[D_BAND], 1.0) - phi)
+    return p[SCREW_R] * (p[BL_B] * unit_saturation_held(e, p[D_BAND], region) - phi)
+
+
+@jit
+def backlash_correction(e, phi, p):
+    """The backlash inverse's correction of the error (the static law)."""
+    return _correction(e, phi, p, unit_saturation_region(e, p[D_BAND]))
+
+
+@jit
+def _friction_feedforward(u_pid, omega, p, speed_region, command_region):
+    """``(R_a / K_t) T_f(omega) d``: ``d = sgn(omega)`` outside the speed band, ``sat(u_pid /
+    band)`` inside it, in the given regions."""
+    if p[FR_ON] < 0.5:
+        return 0.0
+    if speed_region == SAT_ABOVE:
+        d = 1.0
+    elif speed_region == SAT_BELOW:
+        d = -1.0
+    else:
+        d = unit_saturation_held(u_pid, p[U_BAND], command_region)
+    r = omega / p[WS]
+    return p[R_OVER_KT] * (p[TC] + (p[TS] - p[TC]) * math.exp(-r * r)) * d
+
+
+@jit
+def _dead_zone_inverse(u, p, region):
+    """``d sat(u / smoothing)`` in ``region``."""
+    return p[DZ] * unit_saturation_held(u, p[DZ_EPS], region) if p[DZ_ON] > 0.5 else 0.0
 
 
 @jit
 def compensation(u_pid, omega, p):
-    """The volts added to the PID sum ``u_pid`` at motor speed ``omega``."""
-    u = u_pid
-    if p[FR_ON] > 0.5:
-        if abs(omega) > p[W_BAND]:
-            d = 1.0 if omega > 0.0 else -1.0
-        else:
-            d = saturation(u_pid / p[U_BAND], 1.0)
-        r = omega / p[WS]
-        u += p[R_OVER_KT] * (p[TC] + (p[TS] - p[TC]) * math.exp(-r * r)) * d
-    if p[DZ_ON] > 0.5:
-        u += p[DZ] * saturation(u / p[DZ_EPS], 1.0)
-    return u - u_pid
+    """The volts added to the PID sum ``u_pid`` at motor speed ``omega`` (the static law)."""
+    u = u_pid + _friction_feedforward(
+        u_pid, omega, p, unit_saturation_region(omega, p[W_BAND]), unit_saturation_region(u_pid, p[U_BAND])
+    )
+    return u + _dead_zone_inverse(u, p, unit_saturation_region(u, p[DZ_EPS])) - u_pid
 
 
 @jit
-def total(x, c, p, e, omega):
+def held_compensation(u_pid, omega, m, p):
+    """:func:`compensation` with the regions of the modes held."""
+    u = u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC])
+    return u + _dead_zone_inverse(u, p, m[M_DZ]) - u_pid
+
+
+@jit
+def corrected_error(e, phi, m, p):
+    """The error of the motor-side loop ``e + r (b d - phi)``: ``d`` in the mode's region when
+    continuous, the static law when sampled (only the samples read it then)."""
+    region = m[M_BL] if p[pid.TSAMP] == 0.0 else unit_saturation_region(e, p[D_BAND])
+    return e + _correction(e, phi, p, region)
+
+
+@jit
+def total(x, m, c, p, e, omega):
     """The unlimited command: PID sum plus compensation (the held value when sampled)."""
     u = pid.unlimited(x, c, p, e)
-    return u if p[pid.TSAMP] > 0.0 else u + compensation(u, omega, p)
+    return u if p[pid.TSAMP] > 0.0 else u + held_compensation(u, omega, m, p)
 
 
 @jit
 def outputs(t, x, m, c, p, e, omega, phi):
-    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
-    return (pid.limit(total(x, c, p, e, omega), p),)
+    return (pid.limit(total(x, m, c, p, corrected_error(e, phi, m, p), omega), p),)
 
 
 @jit
 def derivatives(t, x, m, c, p, e, omega, phi, dx):
-    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
-    pid.derivatives(t, x, m, c, p, e, dx)
+    pid.derivatives(t, x, m, c, p, corrected_error(e, phi, m, p), dx)
 
 
 @jit
 def guards(t, x, m, c, p, e, omega, phi, g):
-    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
-    pid.clamp_guard(x, m, c, p, e, total(x, c, p, e, omega), g)
+    """The clamp, and (continuous only) the distance of each switched quantity inside its region."""
+    ec = corrected_error(e, phi, m, p)
+    pid.clamp_guard(x, m, c, p, ec, total(x, m, c, p, ec, omega), g)
+    for k in (G_BL, G_FS, G_FC, G_DZ):
+        g[k] = 1.0
+    if p[pid.TSAMP] > 0.0:
+        return
+    if p[BL_ON] > 0.5 and p[BL_B] != 0.0:
+        g[G_BL] = unit_saturation_margin(e, p[D_BAND], m[M_BL])
+    u_pid = pid.unlimited(x, c, p, ec)
+    if p[FR_ON] > 0.5:
+        g[G_FS] = unit_saturation_margin(omega, p[W_BAND], m[M_FS])
+        if m[M_FS] == SAT_LINEAR:
+            g[G_FC] = unit_saturation_margin(u_pid, p[U_BAND], m[M_FC])
+    if p[DZ_ON] > 0.5:
+        u = u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC])
+        g[G_DZ] = unit_saturation_margin(u, p[DZ_EPS], m[M_DZ])
 
 
 @jit
 def transition(k, t, x, m, c, p, e, omega, phi):
-    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
-    pid.transition(k, t, x, m, c, p, e)
+    """The clamp, or the region being crossed; entering the speed band picks the command's region."""
+    ec = corrected_error(e, phi, m, p)
+    u_pid = pid.unlimited(x, c, p, ec)
+    if k == 0:
+        pid.transition(k, t, x, m, c, p, ec)
+    elif k == G_BL:
+        m[M_BL] = unit_saturation_across(e, m[M_BL])
+    elif k == G_FS:
+        m[M_FS] = unit_saturation_across(omega, m[M_FS])
+        m[M_FC] = unit_saturation_region(u_pid, p[U_BAND])
+    elif k == G_FC:
+        m[M_FC] = unit_saturation_across(u_pid, m[M_FC])
+    else:
+        u = u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC])
+        m[M_DZ] = unit_saturation_across(u, m[M_DZ])
 
 
 @jit
@@ -202,26 +300,30 @@ def _sampled_compensation(c, p, e, omega):
 
 @jit
 def sample(t, x, m, c, p, e, omega, phi):
-    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
-    pid.sample_with(t, c, p, e, _sampled_compensation(c, p, e, omega))
+    ec = corrected_error(e, phi, m, p)
+    pid.sample_with(t, c, p, ec, _sampled_compensation(c, p, ec, omega))
 
 
 @jit
 def start(x, p, e, omega, phi):
-    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
-    pid.start(x, p, e)
+    pid.start(x, p, e + backlash_correction(e, phi, p))
 
 
 @jit
 def initialise(t, x, m, c, p, e, omega, phi):
-    e = e + backlash_correction(e, phi, p)  # the error of the motor-side loop
-    c[pid.C_EPREV] = e
-    pid.initialise_with(t, m, c, p, e, _sampled_compensation(c, p, e, omega))
+    """The PID's start, and each region from the quantity it switches on."""
+    ec = e + backlash_correction(e, phi, p)
+    c[pid.C_EPREV] = ec
+    pid.initialise_with(t, m, c, p, ec, _sampled_compensation(c, p, ec, omega))
+    m[M_BL] = unit_saturation_region(e, p[D_BAND])
+    u_pid = pid.unlimited(x, c, p, ec)
+    m[M_FS] = unit_saturation_region(omega, p[W_BAND])
+    m[M_FC] = unit_saturation_region(u_pid, p[U_BAND])
+    m[M_DZ] = unit_saturation_region(u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC]), p[DZ_EPS])
 
 
 @jit
 def record(t, x, m, c, p, e, omega, phi, row):
-    row[1] = backlash_correction(e, phi, p)
-    e = e + row[1]
-    u = pid.unlimited(x, c, p, e)
-    row[0] = 0.0 if p[pid.TSAMP] > 0.0 else compensation(u, omega, p)
+    ec = corrected_error(e, phi, m, p)
+    row[1] = ec - e
+    row[0] = 0.0 if p[pid.TSAMP] > 0.0 else held_compensation(pid.unlimited(x, c, p, ec), omega, m, p)
