@@ -40,7 +40,12 @@ def saturation(x: float, limit: float) -> float:
 
 # The regions of the unit saturation sat(v / band, 1), for a component that holds one as a mode
 # (so that a step never straddles its kinks at v = -band and v = +band).
-SAT_BELOW, SAT_LINEAR, SAT_ABOVE = 0, 1, 2
+SAT_BELOW = 0
+"""Region of ``sat(v / band, 1)`` below ``-band``: the value -1."""
+SAT_LINEAR = 1
+"""Region of ``sat(v / band, 1)`` from ``-band`` to ``band``: the value ``v / band``."""
+SAT_ABOVE = 2
+"""Region of ``sat(v / band, 1)`` above ``band``: the value +1."""
 
 
 @jit
