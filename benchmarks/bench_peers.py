@@ -32,7 +32,10 @@ processes: cold (empty kernel and numba caches) and warm (the caches the cold on
 Every tool writes the electrode position on the common 0.1 ms grid (edmsim writes its 23
 signals there). The *end state only* rows time edmsim (a row every 0.1 s) and the careful
 LSODA peer (no ``t_eval``) once more without that grid: the cost of the integration alone,
-which is what grows with simulated time in a settled phase; their error is at the end.
+which is what grows with simulated time in a settled phase; their error is at the end. The
+*grid alone* row times compiled code that only allocates edmsim's output array (the grid's
+rows by the 24 columns, float64) and writes it once: a floor under edmsim's time with the
+grid, whatever its integrator, so careful LSODA / grid alone bounds the ratio it can reach.
 
 Run: ``python benchmarks/bench_peers.py`` (``--quick``: fewer repetitions, python-control at
 0.2 s only, no batch scaling). Ratios are what to quote: these machines are shared and noisy.
@@ -52,6 +55,7 @@ from typing import Any
 
 import control as ct
 import numpy as np
+from numba import njit
 from scipy.integrate import solve_ivp
 
 import edmsim
@@ -227,6 +231,19 @@ def scipy_end(rhs: Callable[..., Any], params: edmsim.SystemParams, duration_s: 
     return float(k["z0"] - k["r"] * sol.y[4, -1])
 
 
+@njit
+def _write_once(out: np.ndarray) -> None:
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[i, j] = i + j
+
+
+def grid_alone(rows: int, columns: int, repeats: int) -> float:
+    """Least CPU time to allocate an output array of ``rows`` by ``columns`` and write it once."""
+    _write_once(np.empty((2, columns)))
+    return cpu(lambda: _write_once(np.empty((rows, columns))), repeats)[0]
+
+
 def cpu(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
     """Least CPU time of ``repeats`` runs after a warm-up, and the last value."""
     value = fn()
@@ -286,6 +303,7 @@ def main() -> None:
         print(f"\n=== {duration:g} s simulated (reference: {time.perf_counter() - t0:.0f} s of wall time) ===")
         print(f"{'rtol':>6}  {'tool':<34}{'CPU':>11}{'time / edmsim':>15}{'error':>12}{'steps':>9}")
         control = control_system(p_ref) if duration <= (0.2 if args.quick else 2.0) else None
+        grid_secs = grid_alone(grid.size, servo.n_signals, repeats)
         for rtol in RTOLS:
             rows: list[tuple[str, float, float, str]] = []
             for method in ("auto", "dopri5"):
@@ -311,6 +329,8 @@ def main() -> None:
             _line(rtol, "edmsim auto, end state only", end_secs, end_secs, abs(z_end[-1] - reference[-1]),
                   str(stats["steps"]))
             _line(rtol, "SciPy LSODA careful, end only", peer_secs, end_secs, abs(peer_z - reference[-1]), "")
+            print(f"{rtol:>6g}  {f'the grid alone ({grid.size} x {servo.n_signals})':<34}{grid_secs * 1e3:>8.2f} ms"
+                  f"   careful LSODA / grid alone {rows[2][1] / grid_secs:.1f}x")
 
     (cold_cpu, cold_wall), (warm_cpu, warm_wall) = compile_times()
     print("\nCompile (excluded above), a fresh process importing edmsim and running the 0.2 s servo once:")
