@@ -11,7 +11,9 @@ relay, which drives ``s`` towards the surface); inside it the law is the linear
 ``(K / phi)(de/dt + lambda e)``, a PD, so chattering stays bounded and shrinks as ``phi``
 grows. Positive voltage feeds the electrode down, which lowers ``e``, hence ``u`` has the
 sign of ``s``. The output is limited to the amplifier's range; sampled, it is held between
-samples (zero-order hold) with a filtered backward difference for ``de/dt``.
+samples (zero-order hold) with a filtered backward difference for ``de/dt``. The layer's
+edges are kinks of the law, so the side of the layer is a mode (continuous only): no step
+straddles an edge.
 """
 
 from __future__ import annotations
@@ -22,8 +24,14 @@ from typing import TYPE_CHECKING, Literal
 
 from ..._jit import jit
 from ...params import ControllerParams, _num, _rule
-from ..base import Component, Input, Signal, State, slots
-from ..nonlinearities import saturation
+from ..base import Component, Guard, Input, Mode, Signal, State, slots
+from ..nonlinearities import (
+    saturation,
+    unit_saturation_across,
+    unit_saturation_held,
+    unit_saturation_margin,
+    unit_saturation_region,
+)
 from ..servo_drive import input_range_v
 from .filters import filtered_difference
 
@@ -54,6 +62,9 @@ STATES = (State("smc_derivative_filter_m", "sliding-mode derivative filter state
 X_DF = slots(STATES, "smc_derivative_filter_m")
 MEMORY = ("next_event_s", "output_v", "surface_m_s", "derivative_m_s", "previous_error_m")
 C_NEXT, C_U, C_S, C_DER, C_EPREV = slots(MEMORY, *MEMORY)
+MODES = (Mode("boundary_layer", ("below", "inside", "above")),)
+GUARDS = (Guard("boundary_layer", "the sliding variable inside its side of the boundary layer", same_surface=True,
+                kink=True),)
 
 
 def pack(params: SystemParams) -> tuple[float, ...]:
@@ -72,6 +83,8 @@ COMPONENT = Component(
     params=PARAMS,
     pack=pack,
     states=STATES,
+    modes=MODES,
+    guards=GUARDS,
     memory=MEMORY,
     time_event=True,
     inputs=(Input("control_error_m"),),
@@ -82,10 +95,16 @@ COMPONENT = Component(
 
 
 @jit
-def law(s, p):
-    """``K sat(s / phi)``, limited to the amplifier's input range."""
-    u = p[GAIN] * saturation(s / p[PHI], 1.0)
+def _law(s, p, side):
+    """``K sat(s / phi)`` on ``side`` of the layer, limited to the amplifier's input range."""
+    u = p[GAIN] * unit_saturation_held(s, p[PHI], side)
     return saturation(u, p[VLIM]) if p[SAT_ON] > 0.5 else u
+
+
+@jit
+def law(s, p):
+    """``K sat(s / phi)``, limited to the amplifier's input range (the static law)."""
+    return _law(s, p, unit_saturation_region(s, p[PHI]))
 
 
 @jit
@@ -100,12 +119,23 @@ def surface(x, c, p, e):
 def outputs(t, x, m, c, p, e):
     if p[TSAMP] > 0.0:
         return (c[C_U],)
-    return (law(surface(x, c, p, e), p),)
+    return (_law(surface(x, c, p, e), p, m[0]),)
 
 
 @jit
 def derivatives(t, x, m, c, p, e, dx):
     dx[X_DF] = (e - x[X_DF]) / p[TF] if p[TSAMP] == 0.0 else 0.0
+
+
+@jit
+def guards(t, x, m, c, p, e, g):
+    """Continuous: how far ``s`` is inside its side of the layer."""
+    g[0] = 1.0 if p[TSAMP] > 0.0 else unit_saturation_margin(surface(x, c, p, e), p[PHI], m[0])
+
+
+@jit
+def transition(k, t, x, m, c, p, e):
+    m[0] = unit_saturation_across(surface(x, c, p, e), m[0])
 
 
 @jit
@@ -126,6 +156,7 @@ def start(x, p, e):
 
 @jit
 def initialise(t, x, m, c, p, e):
+    m[0] = unit_saturation_region(surface(x, c, p, e), p[PHI])
     if p[TSAMP] > 0.0:
         c[C_EPREV] = e
         sample(t, x, m, c, p, e)
