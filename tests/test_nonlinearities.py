@@ -11,10 +11,17 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from edmsim.components.nonlinearities import (
+    SAT_ABOVE,
+    SAT_BELOW,
+    SAT_LINEAR,
     backlash_play,
     dead_zone,
     kinetic_friction_nm,
     saturation,
+    unit_saturation_across,
+    unit_saturation_held,
+    unit_saturation_margin,
+    unit_saturation_region,
 )
 
 EPS = np.finfo(float).eps
@@ -191,3 +198,25 @@ def test_stribeck_friction_starts_at_breakaway_and_falls_towards_coulomb(
     assert at_ws - coulomb == pytest.approx(
         (breakaway - coulomb) * math.exp(-1.0), rel=1e-12, abs=1e-15
     )
+
+
+@given(values, positive)
+def test_the_held_unit_saturation_is_the_static_law_in_the_region_that_holds_the_value(v: float, band: float) -> None:
+    region = unit_saturation_region(v, band)
+    assert unit_saturation_held(v, band, region) == pytest.approx(saturation(v / band, 1.0), rel=4 * EPS, abs=0.0)
+    assert unit_saturation_margin(v, band, region) >= 0.0  # the mode of the value is consistent
+
+
+@given(values, positive, st.sampled_from([SAT_BELOW, SAT_LINEAR, SAT_ABOVE]))
+def test_one_switch_reaches_the_region_of_the_value_from_any_region(v: float, band: float, region: int) -> None:
+    """From a region that does not hold ``v`` (its margin <= 0: on its edge at best), one
+    switch lands in the one that does, however far it came from (a start with stale modes
+    settles in one step); from the region that holds it, the switch crosses the nearer edge."""
+    holding = unit_saturation_region(v, band)
+    if holding != region:
+        assert unit_saturation_margin(v, band, region) <= 0.0
+        assert unit_saturation_across(v, band, region) == holding
+    elif region == SAT_LINEAR:
+        assert unit_saturation_across(v, band, region) == (SAT_ABOVE if v > 0.0 else SAT_BELOW)
+    else:
+        assert unit_saturation_across(v, band, region) == SAT_LINEAR

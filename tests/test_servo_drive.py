@@ -79,6 +79,26 @@ def test_amplifier_regions_follow_each_other_along_the_command(preset: SystemPar
             assert amplifier_across(regions[i], commands[i - 1], p) == regions[i - 1]
 
 
+@pytest.mark.parametrize("controller", ["pid", "compensated_pid", "sliding_mode"])
+def test_a_stale_amplifier_region_settles_in_one_switch(preset: SystemParams, controller: str) -> None:
+    """The plant's modes are initialised before the controller's, so its amplifier region may
+    come from a command built on stale controller modes; from any wrong region one switch of
+    the amplifier guard lands in the region that holds the command."""
+    system = system_for("servo", controller)
+    params = preset.with_values({"controller.kind": controller})
+    p = system.pack(params)
+    x = system.initial_state(p)
+    mode, mem = np.zeros(system.n_modes, np.int64), np.zeros(max(system.n_memory, 1))
+    assert system.module.start(x, mode, mem, p, np.zeros(system.n_guards))
+    u_cmd = dict(zip(system.wires, system.module._wires(0.0, x, mode, mem, p), strict=True))["voltage_cmd_v"]
+    held = mode[system.mode_index("amplifier")]
+    assert held == amplifier_region(u_cmd, np.array(pack(params)))
+    for wrong in {AMP_LINEAR, AMP_DEAD, AMP_POS, AMP_NEG, AMP_RAIL_POS, AMP_RAIL_NEG} - {held}:
+        mode[system.mode_index("amplifier")] = wrong
+        system.module.transition(system.guard_index("amplifier"), 0.0, x, mode, mem, p)
+        assert mode[system.mode_index("amplifier")] == held
+
+
 def test_amplifier_mode_holds_the_static_law_at_every_sample(preset: SystemParams) -> None:
     """With the dead band's and the rail's edges as mode changes, the terminal voltage that
     drives the motor is still ``v = sat(dz(u))`` at every output row of the nonlinear EDM run,

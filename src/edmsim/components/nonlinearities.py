@@ -79,8 +79,12 @@ def unit_saturation_margin(v: float, band: float, region: int) -> float:
 
 
 @jit
-def unit_saturation_across(v: float, region: int) -> int:
-    """The region beyond the edge of ``region`` that ``v`` is crossing."""
+def unit_saturation_across(v: float, band: float, region: int) -> int:
+    """The region ``v`` has left ``region`` for: the one that holds it, or, if it sits a
+    rounding error short of the edge it is crossing, the one beyond that edge."""
+    holding = unit_saturation_region(v, band)
+    if holding != region:
+        return holding
     if region == SAT_LINEAR:
         return SAT_ABOVE if v > 0.0 else SAT_BELOW
     return SAT_LINEAR

@@ -521,8 +521,9 @@ def transition(k, t, x, m, c, p, u_cmd, w):
                 m[M_GUIDE] = FR_STUCK
         else:
             m[M_STOP] = ST_FREE
-    elif k == G_AMP:
-        m[M_AMP] = amplifier_across(m[M_AMP], u_cmd, p)
+    elif k == G_AMP:  # the region that holds the command; the one beyond the edge if it sits a rounding short
+        region = amplifier_region(u_cmd, p)
+        m[M_AMP] = region if region != m[M_AMP] else amplifier_across(m[M_AMP], u_cmd, p)
 
 
 @jit

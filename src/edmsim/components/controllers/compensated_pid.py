@@ -265,7 +265,7 @@ def guards(t, x, m, c, p, e, omega, phi, g):
         g[G_FS] = unit_saturation_margin(omega, p[W_BAND], m[M_FS])
         if m[M_FS] == SAT_LINEAR:
             g[G_FC] = unit_saturation_margin(u_pid, p[U_BAND], m[M_FC])
-    if p[DZ_ON] > 0.5:
+    if p[DZ_ON] > 0.5 and p[DZ] != 0.0:
         u = u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC])
         g[G_DZ] = unit_saturation_margin(u, p[DZ_EPS], m[M_DZ])
 
@@ -278,15 +278,15 @@ def transition(k, t, x, m, c, p, e, omega, phi):
     if k == 0:
         pid.transition(k, t, x, m, c, p, ec)
     elif k == G_BL:
-        m[M_BL] = unit_saturation_across(e, m[M_BL])
+        m[M_BL] = unit_saturation_across(e, p[D_BAND], m[M_BL])
     elif k == G_FS:
-        m[M_FS] = unit_saturation_across(omega, m[M_FS])
+        m[M_FS] = unit_saturation_across(omega, p[W_BAND], m[M_FS])
         m[M_FC] = unit_saturation_region(u_pid, p[U_BAND])
     elif k == G_FC:
-        m[M_FC] = unit_saturation_across(u_pid, m[M_FC])
+        m[M_FC] = unit_saturation_across(u_pid, p[U_BAND], m[M_FC])
     else:
         u = u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC])
-        m[M_DZ] = unit_saturation_across(u, m[M_DZ])
+        m[M_DZ] = unit_saturation_across(u, p[DZ_EPS], m[M_DZ])
 
 
 @jit

@@ -135,7 +135,7 @@ def guards(t, x, m, c, p, e, g):
 
 @jit
 def transition(k, t, x, m, c, p, e):
-    m[0] = unit_saturation_across(surface(x, c, p, e), m[0])
+    m[0] = unit_saturation_across(surface(x, c, p, e), p[PHI], m[0])
 
 
 @jit
