@@ -247,8 +247,12 @@ def amplifier_region(u_cmd, p):
 
 @jit
 def amplifier_across(region, u_cmd, p):
-    """The region beyond the edge of ``region`` nearer to ``u_cmd`` (the one being crossed;
-    the command may sit a rounding error short of it at the located instant)."""
+    """The region the command ``u_cmd`` has left ``region`` for: the one that holds it, or, if
+    it sits a rounding error short of the edge it is crossing (at a located instant), the one
+    beyond the edge of ``region`` nearer to it."""
+    holding = amplifier_region(u_cmd, p)
+    if holding != region:
+        return holding
     low, high = amplifier_bounds(region, p)
     up = high - u_cmd < u_cmd - low
     flank = p[DZ_ON] > 0.5
@@ -521,9 +525,8 @@ def transition(k, t, x, m, c, p, u_cmd, w):
                 m[M_GUIDE] = FR_STUCK
         else:
             m[M_STOP] = ST_FREE
-    elif k == G_AMP:  # the region that holds the command; the one beyond the edge if it sits a rounding short
-        region = amplifier_region(u_cmd, p)
-        m[M_AMP] = region if region != m[M_AMP] else amplifier_across(m[M_AMP], u_cmd, p)
+    elif k == G_AMP:
+        m[M_AMP] = amplifier_across(m[M_AMP], u_cmd, p)
 
 
 @jit

@@ -218,10 +218,10 @@ def compensation(u_pid, omega, p):
 
 
 @jit
-def held_compensation(u_pid, omega, m, p):
-    """:func:`compensation` with the regions of the modes held."""
-    u = u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC])
-    return u + _dead_zone_inverse(u, p, m[M_DZ]) - u_pid
+def _with_friction(u_pid, omega, m, p):
+    """The PID sum plus the friction feed-forward in the modes' regions: what the dead-zone
+    inverse acts on."""
+    return u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC])
 
 
 @jit
@@ -234,9 +234,13 @@ def corrected_error(e, phi, m, p):
 
 @jit
 def total(x, m, c, p, e, omega):
-    """The unlimited command: PID sum plus compensation (the held value when sampled)."""
+    """The unlimited command: PID sum plus compensation, :func:`compensation` with the regions
+    of the modes held (the held value when sampled)."""
     u = pid.unlimited(x, c, p, e)
-    return u if p[pid.TSAMP] > 0.0 else u + held_compensation(u, omega, m, p)
+    if p[pid.TSAMP] > 0.0:
+        return u
+    u = _with_friction(u, omega, m, p)
+    return u + _dead_zone_inverse(u, p, m[M_DZ])
 
 
 @jit
@@ -253,20 +257,21 @@ def derivatives(t, x, m, c, p, e, omega, phi, dx):
 def guards(t, x, m, c, p, e, omega, phi, g):
     """The clamp, and (continuous only) the distance of each switched quantity inside its region."""
     ec = corrected_error(e, phi, m, p)
-    pid.clamp_guard(x, m, c, p, ec, total(x, m, c, p, ec, omega), g)
+    u_pid = pid.unlimited(x, c, p, ec)  # the held command when sampled
     for k in (G_BL, G_FS, G_FC, G_DZ):
         g[k] = 1.0
     if p[pid.TSAMP] > 0.0:
+        pid.clamp_guard(x, m, c, p, ec, u_pid, g)
         return
+    u = _with_friction(u_pid, omega, m, p)
+    pid.clamp_guard(x, m, c, p, ec, u + _dead_zone_inverse(u, p, m[M_DZ]), g)  # total(), from its parts
     if p[BL_ON] > 0.5 and p[BL_B] != 0.0:
         g[G_BL] = unit_saturation_margin(e, p[D_BAND], m[M_BL])
-    u_pid = pid.unlimited(x, c, p, ec)
     if p[FR_ON] > 0.5:
         g[G_FS] = unit_saturation_margin(omega, p[W_BAND], m[M_FS])
         if m[M_FS] == SAT_LINEAR:
             g[G_FC] = unit_saturation_margin(u_pid, p[U_BAND], m[M_FC])
     if p[DZ_ON] > 0.5 and p[DZ] != 0.0:
-        u = u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC])
         g[G_DZ] = unit_saturation_margin(u, p[DZ_EPS], m[M_DZ])
 
 
@@ -285,8 +290,7 @@ def transition(k, t, x, m, c, p, e, omega, phi):
     elif k == G_FC:
         m[M_FC] = unit_saturation_across(u_pid, p[U_BAND], m[M_FC])
     else:
-        u = u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC])
-        m[M_DZ] = unit_saturation_across(u, p[DZ_EPS], m[M_DZ])
+        m[M_DZ] = unit_saturation_across(_with_friction(u_pid, omega, m, p), p[DZ_EPS], m[M_DZ])
 
 
 @jit
@@ -319,11 +323,11 @@ def initialise(t, x, m, c, p, e, omega, phi):
     u_pid = pid.unlimited(x, c, p, ec)
     m[M_FS] = unit_saturation_region(omega, p[W_BAND])
     m[M_FC] = unit_saturation_region(u_pid, p[U_BAND])
-    m[M_DZ] = unit_saturation_region(u_pid + _friction_feedforward(u_pid, omega, p, m[M_FS], m[M_FC]), p[DZ_EPS])
+    m[M_DZ] = unit_saturation_region(_with_friction(u_pid, omega, m, p), p[DZ_EPS])
 
 
 @jit
 def record(t, x, m, c, p, e, omega, phi, row):
     ec = corrected_error(e, phi, m, p)
     row[1] = ec - e
-    row[0] = 0.0 if p[pid.TSAMP] > 0.0 else held_compensation(pid.unlimited(x, c, p, ec), omega, m, p)
+    row[0] = 0.0 if p[pid.TSAMP] > 0.0 else total(x, m, c, p, ec, omega) - pid.unlimited(x, c, p, ec)
