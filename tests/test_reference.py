@@ -77,7 +77,7 @@ def test_fast_solver_agrees_with_the_reference_within_its_tolerance(
       instant is therefore refined on true steps, not left where a long step's interpolant
       put it. (The electrode speed after a contact onset erred 230 rtol here, and did not
       follow rtol, while the contact's pushing-only clip was a kink inside the contact mode;
-      with the clip a mode change it errs 1.9 rtol, and 5.5, 10.7 and 11.1 at rtol 1e-7 to 1e-9.)
+      with the clip a mode change it is within the bound.)
     """
     rtol = 1e-6
     params = preset.model(model)
