@@ -68,6 +68,7 @@ PHYSICAL_SIGN: dict[str, dict[str, str]] = {
         "reference_ignition_delay_s": "positive",
         "control_gain_m_per_v": "positive",
         "voltage_filter_time_s": "non-negative",
+        "wear_ratio": "non-negative",
     },
     "pulse": {
         "window_s": "positive",

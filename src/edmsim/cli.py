@@ -466,15 +466,19 @@ def _pulse_params(system: SystemParams, process: str) -> SystemParams:
               help="Longest simulated time before the run gives up.")
 @click.option("--output-interval", type=float, default=1e-3, show_default=True, metavar="SECONDS",
               help="Trace row spacing (a whole multiple of pulse.window_s keeps the window analysis).")
+@click.option("--wear-ratio", type=float, default=None, metavar="RATIO",
+              help="Electrode volume lost per workpiece volume removed (process.wear_ratio; default: the file's).")
 @_out_option("machining")
 def machine(config: Path | None, preset: str | None, depth: float, process: str, max_time: float,
-            output_interval: float, out: Path) -> None:
+            output_interval: float, wear_ratio: float | None, out: Path) -> None:
     """Sink to a target depth over minutes of simulated time (progress in depth) and stop there."""
     from .machining import machine as run_machine
     from .pulse_analysis import run_metrics, window_table
     from .pulse_plots import plot_depth
 
     system = _pulse_params(_load(config, preset)[0], process)
+    if wear_ratio is not None:
+        system = system.with_values({"process.wear_ratio": wear_ratio})
     _clean(out)
     check_folder(out, system)
     run = run_machine(system, depth, max_duration_s=max_time, output_interval_s=output_interval)
@@ -482,6 +486,7 @@ def machine(config: Path | None, preset: str | None, depth: float, process: str,
     result = run.result
     doc: dict[str, Any] = {"target_depth_m": depth, "reached": run.reached, "depth_m": run.depth_m,
                            "time_s": float(result.time_s[-1]), "wall_s": run.wall_s,
+                           "wear_ratio": system.process.wear_ratio, "electrode_wear_m": run.electrode_wear_m,
                            "solver": result.stats}
     if process == "pulse":
         doc["pulses_per_wall_s"] = run.pulses_per_wall_s
@@ -493,7 +498,8 @@ def machine(config: Path | None, preset: str | None, depth: float, process: str,
     verdict = "reached" if run.reached else "did NOT reach"
     click.echo(f"{verdict} {display('depth_m', [depth]).scale * run.depth_m:.4g} {display('depth_m', [depth]).unit} "
                f"of {display('depth_m', [depth]).scale * depth:.4g} after {result.time_s[-1]:.4g} s simulated "
-               f"({run.wall_s:.3g} s wall)")
+               f"({run.wall_s:.3g} s wall); electrode wear {1e6 * run.electrode_wear_m:.4g} µm "
+               f"(wear ratio {system.process.wear_ratio:g})")
     if process == "pulse":
         m = doc["pulse"]
         click.echo(f"  MRR {m['mrr_mm3_per_min']:.3g} mm³/min; normal {100 * m['normal_ratio']:.1f} %, arcs "

@@ -1,6 +1,8 @@
 """Machining-scale runs: sink the electrode of the complete EDM system to a target depth
 over minutes of simulated time, in pieces, with a progress bar in depth, and stop there.
 
+The depth is in workpiece coordinates: an electrode that wears (``process.wear_ratio``)
+travels its worn length further to reach it, since the gap is measured from its worn tip.
 The run integrates the same compiled system as :func:`edmsim.simulate` (the solver's
 resumable ``advance``, one piece of output rows at a time, the step limit ``max_steps``
 counted per piece); after each piece it reads the depth (the workpiece surface's recession)
@@ -43,8 +45,13 @@ class MachiningRun:
 
     @property
     def depth_m(self) -> float:
-        """The depth machined at the end of the run."""
+        """The depth machined at the end of the run (workpiece coordinates: the surface's recession)."""
         return -float(self.result["workpiece_position_m"][-1])
+
+    @property
+    def electrode_wear_m(self) -> float:
+        """The electrode length worn off the tip at the end of the run (``process.wear_ratio``)."""
+        return float(self.result["electrode_wear_m"][-1])
 
 
 def _positive(name: str, value: object) -> float:

@@ -307,6 +307,14 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
         "Sparking frequency F_s of eq. (5): 'ignition_delay' 1 / (t_d + t_on + t_off) or 'fixed' 1 / (t_on + t_off)",
         None, "a choice",
     ),
+    "process.wear_ratio": (
+        "Relative electrode wear: electrode volume lost per workpiece volume removed, over the electrode area "
+        "(0: no wear)", (1e-3, 0.5),
+        "below 1 % for a positive graphite or copper electrode on steel with long pulses (carbon deposition: "
+        "Mohri et al., CIRP Annals 44(1), 1995; Kunieda et al., CIRP Annals 54(2), 2005); a few to tens of percent "
+        "with short finishing pulses or a negative electrode (MODEL.md; the wear ratio rises with the pulse "
+        "frequency: Juvkam-Wold, MIT thesis, 1967); lee2016: 0, chosen (the paper has no wear)",
+    ),
     # pulse-level process and servo motions (components/process/pulse.py, components/servo_motions.py)
     "process.model": ("EDM process: 'average' (eqs. 5-7) or 'pulse' (stochastic pulse train)", None,
                       "chosen: average is the paper's"),

@@ -276,6 +276,8 @@ class ProcessParams(_Block):
 
     The controller sees eq. (7) through a first-order averaging filter of time constant
     ``voltage_filter_time_s`` (0: none), as a real gap-voltage sensor averages over pulses.
+    The electrode loses ``wear_ratio`` times the workpiece volume it removes (0: no wear), and
+    the gap is measured from its worn tip.
     """
 
     section: ClassVar[str] = "process"
@@ -297,6 +299,7 @@ class ProcessParams(_Block):
         metadata=_rule(choices=("ignition_delay", "fixed"))
     )
     model: Literal["average", "pulse"] = field(default="average", metadata=_rule(choices=("average", "pulse")))
+    wear_ratio: float = _num(ge=0, le=10, default=0.0)
 
     def _check(self) -> None:
         if self.arc_voltage_v >= self.open_circuit_voltage_v:

@@ -1,7 +1,9 @@
 """The servo drive, the plant: amplifier (the drive dead band of Fig. 5 on its input, then
 the supply rail), DC motor (eqs. 1-2), shaft friction (eq. 3: viscous, Coulomb, stiction,
 Stribeck), gear with elastic backlash (Fig. 6b), lead screw and ram (optionally with its
-weight and a Coulomb guideway friction), and the workpiece as an end stop.
+weight and a Coulomb guideway friction), and the workpiece as an end stop: the input
+``stop_position_m`` is the electrode position ``z`` at which the (worn) electrode tip touches
+the workpiece, the surface ``w`` less the electrode's worn length (the EDM process provides it).
 
 Amplifier order: a real amplifier's rail limits the voltage at its *terminals*, so the dead
 band acts on the input and the rail comes last, ``v = sat(dz(u))``: the motor can get the
@@ -190,7 +192,7 @@ COMPONENT = Component(
     modes=MODES,
     guards=GUARDS,
     memory=MEMORY,
-    inputs=(Input("voltage_cmd_v"), Input("workpiece_position_m", default=-math.inf)),
+    inputs=(Input("voltage_cmd_v"), Input("stop_position_m", default=-math.inf)),
     outputs=("electrode_position_m", "electrode_velocity_m_s", "on_workpiece", "motor_speed_rad_s",
              "backlash_deflection_rad"),
     signals=SIGNALS,

@@ -65,7 +65,9 @@ EDM process (eqs. 5-7)
     ``with_values`` that changes the process values keeps it, unless it sets it too.
     Gap-voltage averaging filter 0.2 ms: chosen, about ten pulse periods; the paper's
     "average gap voltage" implies an average, and without it each short circuit steps the
-    measured voltage and kicks the derivative term.
+    measured voltage and kicks the derivative term. Electrode wear ratio 0: chosen, the
+    paper models no wear (the parameter's typical values, by polarity and material pair, are
+    in ``edmsim params --explain process.wear_ratio``).
 Pulse-level process (``process.model = "pulse"``, not the paper's: it is averaged)
     Model "average" (eqs. 5-7): paper. Window 0.1 ms: chosen, about five pulse periods
     and half the sensor filter, so the servo sees a smooth voltage while each window holds
@@ -192,6 +194,7 @@ def lee2016() -> SystemParams:
             sparking_frequency="ignition_delay",
             voltage_filter_time_s=2.0e-4,
             model="average",
+            wear_ratio=0.0,
         ),
         pulse=PulseParams(
             window_s=1.0e-4,

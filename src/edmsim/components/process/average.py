@@ -1,6 +1,14 @@
 """The averaged EDM process, eqs. (5)-(7) of Lee et al. 2016: the workpiece surface recedes
 at the mean removal rate, and the gap voltage is the pulse-averaged eq. (7). Contact is a
-short circuit: the gap voltage drops to the short-circuit voltage and nothing is removed."""
+short circuit: the gap voltage drops to the short-circuit voltage and nothing is removed.
+
+Electrode wear: the electrode loses ``wear_ratio`` times the workpiece volume removed, over
+the same area, so its worn length grows at ``wear_ratio`` times the surface's recession,
+
+.. math:: \\frac{d\\ell}{dt} = \\gamma\\, \\frac{\\dot V}{A}
+
+and the gap is measured from the worn tip: ``delta = z + ell - w``. The servo drive's end
+stop is ``w - ell`` (the electrode position at which the tip touches the workpiece)."""
 
 from __future__ import annotations
 
@@ -16,18 +24,22 @@ if TYPE_CHECKING:  # pragma: no cover
 PARAMS = (
     "open_circuit_voltage_v", "arc_voltage_v", "short_circuit_voltage_v", "gap_current_a", "pulse_on_time_s",
     "pulse_off_time_s", "removal_constant", "material_factor_m3_per_j", "electrode_area_m2", "breakdown_coefficient",
-    "breakdown_exponent", "fixed_sparking_frequency",
+    "breakdown_exponent", "fixed_sparking_frequency", "wear_ratio",
 )
-VMAX, VARC, VSHORT, IGAP, TON, TOFF, CREM, ALPHA, AREA, BDC, BDE, FS_FIXED = slots(PARAMS, *PARAMS)
-STATES = (State("workpiece_position_m", "workpiece surface position w", scale=1e-6),)
-W = slots(STATES, "workpiece_position_m")
+VMAX, VARC, VSHORT, IGAP, TON, TOFF, CREM, ALPHA, AREA, BDC, BDE, FS_FIXED, WEAR = slots(PARAMS, *PARAMS)
+STATES = (
+    State("workpiece_position_m", "workpiece surface position w", scale=1e-6),
+    State("electrode_wear_m", "electrode length worn off the tip", scale=1e-6),
+)
+W, ELL = slots(STATES, "workpiece_position_m", "electrode_wear_m")
 SIGNALS = (
     Signal("workpiece_position_m", "workpiece surface position w"),
-    Signal("gap_m", "gap z - w"),
+    Signal("gap_m", "gap between the worn electrode tip and the workpiece, z + wear - w"),
     Signal("ignition_delay_s", "ignition delay t_d"),
     Signal("gap_voltage_v", "average gap voltage V_g"),
+    Signal("electrode_wear_m", "electrode length worn off the tip"),
 )
-S_W, S_GAP, S_TD, S_VG = slots(SIGNALS, *(s.name for s in SIGNALS))
+S_W, S_GAP, S_TD, S_VG, S_WEAR = slots(SIGNALS, *(s.name for s in SIGNALS))
 
 
 def pack(params: SystemParams) -> tuple[float, ...]:
@@ -35,7 +47,7 @@ def pack(params: SystemParams) -> tuple[float, ...]:
     return (
         pr.open_circuit_voltage_v, pr.arc_voltage_v, pr.short_circuit_voltage_v, pr.gap_current_a, pr.pulse_on_time_s,
         pr.pulse_off_time_s, pr.removal_constant, pr.material_factor_m3_per_j, pr.electrode_area_m2,
-        pr.breakdown_coefficient, pr.breakdown_exponent, float(pr.sparking_frequency == "fixed"),
+        pr.breakdown_coefficient, pr.breakdown_exponent, float(pr.sparking_frequency == "fixed"), pr.wear_ratio,
     )
 
 
@@ -49,15 +61,16 @@ COMPONENT = Component(
     # its own ignition-delay wire feeds its derivatives, so eq. (6) is evaluated once per instant
     inputs=(Input("electrode_position_m"), Input("on_workpiece"), Input("ignition_delay_s")),
     feedthrough=("electrode_position_m", "on_workpiece"),
-    outputs=("workpiece_position_m", "ignition_delay_s", "gap_voltage_v"),
+    outputs=("stop_position_m", "ignition_delay_s", "gap_voltage_v"),
     signals=SIGNALS,
 )
 
 
 @jit
 def process_state(x, p, z, on_workpiece):
-    """Gap, ignition delay (eq. 6) and average gap voltage (eq. 7); contact is a short circuit."""
-    gap = z - x[W]
+    """Gap (from the worn tip), ignition delay (eq. 6) and average gap voltage (eq. 7);
+    contact is a short circuit."""
+    gap = z + x[ELL] - x[W]
     if on_workpiece > 0.5 or gap <= 0.0:
         return gap, 0.0, p[VSHORT]
     td = ignition_delay_s(gap, p[BDC], p[BDE])
@@ -66,26 +79,30 @@ def process_state(x, p, z, on_workpiece):
 
 @jit
 def outputs(t, x, m, c, p, z, on_workpiece):
-    """The workpiece surface, the ignition delay (eq. 6) and the average gap voltage (eq. 7)."""
+    """The end stop (the surface less the worn length), the ignition delay (eq. 6) and the
+    average gap voltage (eq. 7)."""
     _, td, vg = process_state(x, p, z, on_workpiece)
-    return x[W], td, vg
+    return x[W] - x[ELL], td, vg
 
 
 @jit
 def derivatives(t, x, m, c, p, z, on_workpiece, td, dx):
-    """Eq. (5) over the electrode area: the surface recedes (w decreases) while sparking."""
+    """Eq. (5) over the electrode area: the surface recedes (w decreases) while sparking, and
+    the electrode wears ``wear_ratio`` times as fast."""
     dx[W] = 0.0
-    if z - x[W] > 0.0 and on_workpiece < 0.5:
+    if z + x[ELL] - x[W] > 0.0 and on_workpiece < 0.5:
         fs = sparking_frequency_hz(td, p[TON], p[TOFF], p[FS_FIXED] > 0.5)
         dx[W] = -removal_rate_m3_s(p[CREM], p[ALPHA], p[VARC], p[IGAP], fs, p[TON]) / p[AREA]
+    dx[ELL] = -p[WEAR] * dx[W]
 
 
 @jit
 def record(t, x, m, c, p, z, on_workpiece, td, row):
     """The process signals; eq. (6) comes from the component's own wire (no second power)."""
-    gap = z - x[W]
+    gap = z + x[ELL] - x[W]
     vg = p[VSHORT] if on_workpiece > 0.5 or gap <= 0.0 else gap_voltage_v(td, p[VMAX], p[VARC], p[TON], p[TOFF])
     row[S_W] = x[W]
     row[S_GAP] = 0.0 if on_workpiece > 0.5 else gap  # on the workpiece (the interpolant can be off by an ulp)
     row[S_TD] = td
     row[S_VG] = vg
+    row[S_WEAR] = x[ELL]

@@ -26,6 +26,9 @@ removes ``arc_removal_fraction`` of it; a short removes nothing. The crater's vo
 the gap as debris (volume fraction ``c`` of the gap volume ``A delta``), which flushing
 removes with the time constant :math:`\\tau_f (\\delta_{ref} / \\delta)^2` (chosen: Poiseuille
 flow in a slot carries :math:`\\propto \\delta^3`, the gap holds :math:`\\propto \\delta`).
+Each discharge also wears ``wear_ratio`` times its crater off the electrode, over the
+electrode area, and the gap is measured from the worn tip, ``delta = z + ell - w`` (as in
+:mod:`.average`); the servo drive's end stop is ``w - ell``.
 
 Each finished pulse is classified from its simulated levels by :func:`classify_levels`, the
 same rule :mod:`edmsim.pulse_analysis` applies to sampled waveforms. Random numbers are
@@ -65,31 +68,31 @@ PARAMS = (
     "window_s", "seed", "weibull", "weibull_shape", "weibull_scale_per_mean", "open_timeout_s", "crater_sigma",
     "arcs_on", "clean_arc_probability", "arc_removal_fraction", "debris_on", "flushing_time_s",
     "debris_delay_fraction", "debris_arc_fraction", "debris_bridge_fraction",
-    "open_current_threshold_a", "short_voltage_threshold_v", "arc_delay_threshold_s",
+    "open_current_threshold_a", "short_voltage_threshold_v", "arc_delay_threshold_s", "wear_ratio",
 )
 (
     VMAX, VARC, VSHORT, IGAP, TON, TOFF, CREM, ALPHA, AREA, BDC, BDE, GAP_REF,
     WINDOW, SEED, WEIBULL, WSHAPE, WSCALE, TIMEOUT, CSIGMA, ARCS_ON, P_CLEAN, ARC_REM, DEBRIS_ON, TFLUSH,
-    C_DELAY, C_ARC, C_BRIDGE, THR_OPEN, THR_SHORT, THR_ARC,
+    C_DELAY, C_ARC, C_BRIDGE, THR_OPEN, THR_SHORT, THR_ARC, WEAR,
 ) = slots(PARAMS, *PARAMS)
 
 MEMORY = (
     "next_event_s", "window_voltage_v", "workpiece_position_m", "debris_fraction", "debris_time_s", "pulses_drawn",
     "pulse_start_s", "pulse_delay_s", "pulse_mean_delay_s", "pulse_kind", "pulse_crater_m3", "pulses_open",
     "pulses_normal", "pulses_arc", "pulses_short", "ignition_delay_sum_s", "removed_volume_m3",
-    "short_circuit_pulse_time_s", "short_circuit_fraction",
+    "short_circuit_pulse_time_s", "short_circuit_fraction", "electrode_wear_m",
 )
 (
     C_NEXT, C_VWIN, C_W, C_DEBRIS, C_DEBRIS_T, C_DRAWN, C_PSTART, C_PDELAY, C_PMEAN, C_PKIND, C_PCRATER, C_NOPEN,
     C_NNORMAL,
-    C_NARC, C_NSHORT, C_DELAY_SUM, C_REMOVED, C_SHORT_T, C_SHORT_FRAC,
+    C_NARC, C_NSHORT, C_DELAY_SUM, C_REMOVED, C_SHORT_T, C_SHORT_FRAC, C_WEAR,
 ) = slots(MEMORY, *MEMORY)
 REPLAYED = MEMORY[3:]  # recorded under their own names, with the window voltage and the surface, so that
 # any window can be replayed from a recorded row
 
 SIGNALS = (
     Signal("workpiece_position_m", "workpiece surface position w"),
-    Signal("gap_m", "gap z - w"),
+    Signal("gap_m", "gap between the worn electrode tip and the workpiece, z + wear - w"),
     Signal("ignition_delay_s", "mean ignition delay of the law: eq. (6) shortened by debris"),
     Signal("gap_voltage_v", "the pulse window's mean gap voltage"),
     Signal("debris_fraction", "debris volume fraction of the gap"),
@@ -108,6 +111,7 @@ SIGNALS = (
     Signal("removed_volume_m3", "volume removed so far"),
     Signal("short_circuit_pulse_time_s", "time in short-circuit pulses so far"),
     Signal("short_circuit_fraction", "share of the last window's time in short circuit"),
+    Signal("electrode_wear_m", "electrode length worn off the tip"),
 )
 S_W, S_GAP, S_TD, S_VG = 0, 1, 2, 3
 S_MEMORY = 4  # the replayed memory follows, in REPLAYED order
@@ -132,7 +136,7 @@ def pack(params: SystemParams) -> tuple[float, ...]:
         weibull_scale_per_mean(pu.weibull_shape), pu.open_timeout_s, math.sqrt(math.log1p(pu.crater_cv**2)),
         float(pu.arcs_enabled), clean_arcs, pu.arc_removal_fraction, float(pu.debris_enabled), pu.flushing_time_s,
         pu.debris_delay_fraction, pu.debris_arc_fraction, pu.debris_bridge_fraction,
-        pu.open_current_threshold_a, pu.short_voltage_threshold_v, pu.arc_delay_threshold_s,
+        pu.open_current_threshold_a, pu.short_voltage_threshold_v, pu.arc_delay_threshold_s, pr.wear_ratio,
     )
 
 
@@ -146,7 +150,7 @@ COMPONENT = Component(
     time_event=True,
     inputs=(Input("electrode_position_m"), Input("on_workpiece")),
     feedthrough=("electrode_position_m",),
-    outputs=("workpiece_position_m", "gap_voltage_v", "short_circuit_fraction"),
+    outputs=("stop_position_m", "gap_voltage_v", "short_circuit_fraction"),
     signals=SIGNALS,
 )
 
@@ -304,6 +308,7 @@ def run_window(t0: float, t1: float, gap_m: float, on_workpiece: float, c: np.nd
         crater = c[C_PCRATER]
         c[C_REMOVED] += crater
         c[C_W] -= crater / p[AREA]
+        c[C_WEAR] += p[WEAR] * crater / p[AREA]
         if p[DEBRIS_ON] > 0.5 and crater > 0.0:
             c[C_DEBRIS] = min(1.0, c[C_DEBRIS] + crater / (p[AREA] * max(gap_m, GAP_FLOOR_M)))
         k = finished * N_LOG
@@ -328,12 +333,13 @@ def run_window(t0: float, t1: float, gap_m: float, on_workpiece: float, c: np.nd
 # --- the component's functions -----------------------------------------------------------------
 @jit
 def outputs(t, x, m, c, p, z):
-    """The workpiece surface, the window's mean gap voltage (before the first window: eq. (7)
-    at the gap) and the window's share of short circuit."""
+    """The end stop (the surface less the worn length), the window's mean gap voltage (before
+    the first window: eq. (7) at the gap) and the window's share of short circuit."""
+    stop = c[C_W] - c[C_WEAR]
     if c[C_NEXT] > 0.0:
-        return c[C_W], c[C_VWIN], c[C_SHORT_FRAC]
-    td = ignition_delay_s(z - c[C_W], p[BDC], p[BDE])
-    return c[C_W], gap_voltage_v(td, p[VMAX], p[VARC], p[TON], p[TOFF]), 0.0
+        return stop, c[C_VWIN], c[C_SHORT_FRAC]
+    td = ignition_delay_s(z - stop, p[BDC], p[BDE])
+    return stop, gap_voltage_v(td, p[VMAX], p[VARC], p[TON], p[TOFF]), 0.0
 
 
 @jit
@@ -348,7 +354,7 @@ def window_bounds(t: float, window_s: float) -> tuple[float, float]:
 def sample(t, x, m, c, p, z, on_workpiece):
     """The pulse clock: simulate the window that starts at ``t`` at the gap of ``t``."""
     t0, t1 = window_bounds(t, p[WINDOW])
-    run_window(t0, t1, z - c[C_W], on_workpiece, c, p, c[0:0])
+    run_window(t0, t1, z + c[C_WEAR] - c[C_W], on_workpiece, c, p, c[0:0])
     c[C_NEXT] = t1
 
 
@@ -366,7 +372,7 @@ def initialise(t, x, m, c, p, z, on_workpiece):
 @jit
 def record(t, x, m, c, p, z, on_workpiece, row):
     """The process signals, and the memory that lets any window be replayed."""
-    gap = z - c[C_W]
+    gap = z + c[C_WEAR] - c[C_W]
     row[S_W] = c[C_W]
     row[S_GAP] = 0.0 if on_workpiece > 0.5 else gap
     row[S_TD] = mean_delay_s(gap, c[C_DEBRIS], p) if gap > 0.0 and on_workpiece < 0.5 else 0.0
