@@ -85,7 +85,7 @@ def test_bad_sliding_mode_block_is_refused_naming_the_field(preset: SystemParams
 def test_an_unknown_controller_kind_lists_the_kinds(preset: SystemParams) -> None:
     message = (
         "controller.kind = 'fuzzy_pd' is not allowed: "
-        "choose one of 'pid', 'sliding_mode', 'compensated_pid', 'fuzzy'."
+        "choose one of 'pid', 'sliding_mode', 'compensated_pid', 'fuzzy', 'self_tuning'."
     )
     with pytest.raises(ParameterError, match=re.escape(message)):
         preset.with_values({"controller.kind": "fuzzy_pd"})

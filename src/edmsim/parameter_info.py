@@ -262,6 +262,36 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
         "Fuzzy output scale: the command of the singleton 'positive big'", (1.0, 200.0),
         "chosen: up to the amplifier limit (its typical range)",
     ),
+    "controller.closed_loop_frequency_rad_s": (
+        "Self-tuning regulator: natural frequency ω_n of the placed dominant closed-loop pole pair", (10.0, 2e3),
+        "chosen: around the lee2016 PID's EDM-loop bandwidth (35 ms settling), below the 1 kHz sampling",
+    ),
+    "controller.closed_loop_damping": (
+        "Self-tuning regulator: damping ratio ζ of the placed dominant pole pair", (0.4, 2.0),
+        "Åström & Wittenmark, Adaptive Control (1995), ch. 3: well-damped dominant poles, ζ about 0.7-1",
+    ),
+    "controller.observer_frequency_rad_s": (
+        "Self-tuning regulator: frequency ω_o of the double real observer pole (faster than the dominant pair)",
+        (20.0, 1e4), "chosen: two to ten times the dominant frequency (Åström & Wittenmark 1995, ch. 3)",
+    ),
+    "controller.forgetting_factor": (
+        "Self-tuning regulator: RLS forgetting factor λ (memory of about 1 / (1 - λ) samples)", (0.95, 0.999),
+        "Åström & Wittenmark, Adaptive Control (1995), ch. 2: 0.95-0.999",
+    ),
+    "controller.initial_covariance": (
+        "Self-tuning regulator: initial RLS covariance P_0 (times the identity, on scaled regressors); also the "
+        "bound of trace(P) / 4", (0.1, 1e4),
+        "chosen: a weak prior that RLS overrides in tens of samples",
+    ),
+    "controller.adaptation_band_m": (
+        "Self-tuning regulator: the estimate is updated only while |error| stays below this (eq. (7) saturates "
+        "beyond: open gap, short circuit); also the scale of the error regressors", (1e-7, 1e-4),
+        "chosen: inside the short-circuit error K_c V_ref (8 µm in lee2016)",
+    ),
+    "controller.estimate_range_factor": (
+        "Self-tuning regulator: the estimated loop gain is projected to within this factor of its drive prior",
+        (2.0, 1e3), "chosen: a decade either side of the linear drive's gain",
+    ),
     # process, eqs. (5)-(7)
     "process.open_circuit_voltage_v": ("Open-circuit voltage V_max of the generator, eq. (7)", (80.0, 300.0), _GEN),
     "process.arc_voltage_v": (

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 from types import ModuleType
 
-from . import compensated_pid, fuzzy, pid, sliding_mode
+from . import compensated_pid, fuzzy, pid, self_tuning, sliding_mode
 
 CONTROLLERS: dict[str, ModuleType] = {
     "pid": pid,
     "sliding_mode": sliding_mode,
     "compensated_pid": compensated_pid,
     "fuzzy": fuzzy,
+    "self_tuning": self_tuning,
 }
