@@ -20,10 +20,12 @@ How each controller was tuned (MRR of the 2 s pulse-process run, mean of seeds 0
 * ``STR default``: the self_tuning defaults (omega_n 30 rad/s, zeta 1, omega_o 1000 rad/s,
   T_s 1 ms, lambda 0.99): the best of the designs whose approach on the averaged process does
   not touch the workpiece; 9.28 mm³/min at 0.92 %.
-* ``STR MRR-tuned``: the best of a grid omega_n in {15, 30, 45, 60, 90}, omega_o in {300,
-  600, 1000, 2000}, zeta in {0.7, 1}, T_s in {0.5, 1} ms, lambda in {0.99, 0.999}: omega_n
-  90, omega_o 1000, T_s 0.5 ms, 9.36 mm³/min at 0.99 % (its averaged-process approach
-  touches the workpiece for 2 ms).
+* ``STR MRR-tuned``: the best of two grids, omega_n in {15, 30, 60} x omega_o in {300, 600,
+  1000} x zeta in {0.7, 1} (T_s 1 ms, lambda 0.99), then omega_n in {45, 60, 90} x omega_o
+  in {1000, 2000} x T_s in {0.5, 1} ms x lambda in {0.99, 0.999} (zeta 1), 42 designs with
+  MRR from 0.001 (a slow design that never starts the approach) to 9.36 mm³/min: omega_n 90,
+  omega_o 1000, T_s 0.5 ms, 9.36 mm³/min at 0.99 % (its averaged-process approach touches
+  the workpiece for 2 ms).
 
 The generator bounds the answer: eq. (5) per discharge over ``t_on + t_off`` (every pulse a
 normal spark with no ignition delay) is printed as the ceiling.
