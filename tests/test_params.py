@@ -85,6 +85,10 @@ PHYSICAL_SIGN: dict[str, dict[str, str]] = {
         "open_current_threshold_a": "positive",
         "short_voltage_threshold_v": "positive",
         "arc_delay_threshold_s": "non-negative",
+        "mixture_critical_gap_m": "positive",
+        "mixture_transition_gap_m": "positive",
+        "mixture_fast_shape": "positive",
+        "mixture_fast_delay_fraction": "positive",
     },
     "motions": {
         "jump_height_m": "positive",

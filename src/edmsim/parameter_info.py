@@ -352,8 +352,13 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
                        "chosen: a few to tens of pulse periods, below the 0.2 ms sensor filter"),
     "pulse.seed": ("Seed of the counter-based random numbers (SplitMix64); same seed, same run to the bit", (0.0, 1e6),
                    "chosen: any whole number below 2**53; seeds 0 .. N-1 for N runs"),
-    "pulse.delay_law": ("Law of the ignition delay: 'exponential' (Laue) or 'weibull'", None,
-                        "von Laue 1925; Kunieda et al., CIRP Annals 54(2), 2005; IEC 62539 for Weibull"),
+    "pulse.delay_law": (
+        "Law of the ignition delay: 'exponential' (Laue) or 'weibull' with eq. (6)'s mean, 'sparc' (SPARC's hazard "
+        "ln 2 / (0.48 g² - 3.69 g + 14.05) per µs, g in µm) or 'weibull_mixture' (two Weibull regimes split at a "
+        "critical gap)", None,
+        "von Laue 1925; Kunieda et al., CIRP Annals 54(2), 2005; IEC 62539 for Weibull; SPARC (github.com/geduardo/"
+        "SPARC, MIT); Esteves et al., JMMP 7(5), 177, 2023 for the mixture",
+    ),
     "pulse.weibull_shape": ("Weibull shape k of the ignition delay (k = 1 is exponential)", (1.0, 4.0),
                             "IEC 62539 / IEEE 930: breakdown-time shapes of a few"),
     "pulse.open_timeout_s": ("Longest wait for breakdown before the generator ends the pulse as open", (1e-5, 1e-2),
@@ -381,6 +386,22 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
                                         "chosen: below the 20-25 V burning voltage of a spark"),
     "pulse.arc_delay_threshold_s": ("A discharge with a shorter ignition delay is an arc", (0.0, 5e-7),
                                     "chosen: delay-based arc detection, as pulse discriminators do"),
+    "pulse.mixture_critical_gap_m": (
+        "Weibull mixture: the critical gap where the fast regime gives way to the slow one", (5e-6, 2e-5),
+        "Esteves, Hensen, Kuffa & Wegener, JMMP 7(5), 177, 2023: about 8-10 µm in wire EDM",
+    ),
+    "pulse.mixture_transition_gap_m": (
+        "Weibull mixture: width of the logistic switch between the regimes around the critical gap", (1e-7, 5e-6),
+        "chosen: the source gives a critical value, not a width",
+    ),
+    "pulse.mixture_fast_shape": (
+        "Weibull mixture: shape of the fast (narrow-gap) regime; the slow regime's is weibull_shape", (0.5, 4.0),
+        "chosen: the source gives no value here",
+    ),
+    "pulse.mixture_fast_delay_fraction": (
+        "Weibull mixture: mean delay of the fast regime over eq. (6)'s (the slow regime's)", (0.01, 1.0),
+        "chosen: the source gives no value here",
+    ),
     "motions.jump_enabled": ("Periodic jump (retract and approach) for flushing", None, "chosen: off by default"),
     "motions.jump_height_m": ("Jump height above the working position", (5e-5, 2e-3), "chosen: 0.05-2 mm jumps"),
     "motions.jump_period_s": ("Time from one jump's start to the next", (0.05, 5.0), "chosen: jumps every 0.1-few s"),

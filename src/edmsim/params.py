@@ -340,14 +340,16 @@ class PulseParams(_Block):
 
     The generator's on-time, off-time, open-circuit voltage, discharge current and arc
     (burning) voltage are those of ``[process]``. Every pulse draws its ignition delay from
-    ``delay_law`` with the mean of eq. (6), shortened by debris; the laws are documented in
-    :mod:`edmsim.components.process.pulse`.
+    ``delay_law`` with the law's mean at the gap (eq. (6), or SPARC's hazard), shortened by
+    debris; the laws are documented in :mod:`edmsim.components.process.pulse`.
     """
 
     section: ClassVar[str] = "pulse"
     window_s: float = _num(gt=0)
     seed: int = _num(ge=0, le=2**53 - 1)
-    delay_law: Literal["exponential", "weibull"] = field(metadata=_rule(choices=("exponential", "weibull")))
+    delay_law: Literal["exponential", "weibull", "sparc", "weibull_mixture"] = field(
+        metadata=_rule(choices=("exponential", "weibull", "sparc", "weibull_mixture"))
+    )
     weibull_shape: float = _num(gt=0, le=100)
     open_timeout_s: float = _num(gt=0)
     crater_cv: float = _num(ge=0, le=10)
@@ -362,6 +364,10 @@ class PulseParams(_Block):
     open_current_threshold_a: float = _num(gt=0)
     short_voltage_threshold_v: float = _num(gt=0)
     arc_delay_threshold_s: float = _num(ge=0)
+    mixture_critical_gap_m: float = _num(gt=0, default=9.0e-6)
+    mixture_transition_gap_m: float = _num(gt=0, default=1.0e-6)
+    mixture_fast_shape: float = _num(gt=0, le=100, default=1.0)
+    mixture_fast_delay_fraction: float = _num(gt=0, default=0.1)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -109,15 +109,16 @@ def plot_delay_histogram(log: pd.DataFrame, params: SystemParams, ax: Axes | Non
     ratio = (drawn["ignition_delay_s"] / drawn["law_mean_delay_s"]).to_numpy()
     pu = params.pulse
     weibull = pu.delay_law == "weibull"
-    k = pu.weibull_shape if weibull else 1.0  # the exponential law is Weibull's k = 1
+    k = pu.weibull_shape if weibull else 1.0  # the exponential law (and SPARC's) is Weibull's k = 1
     law = stats.weibull_min(k, scale=weibull_scale_per_mean(k))
     name = f"Weibull, k = {k:g}" if weibull else "exponential"
     top = float(np.quantile(ratio, 0.995)) if ratio.size else 5.0
     ax.hist(ratio, bins=60, range=(0.0, top), density=True, color="tab:blue", alpha=0.6,
             label=f"{ratio.size} drawn delays")
     x = np.linspace(0.0, top, 300)
-    ax.plot(x, law.pdf(x), color="k", lw=1.5, label=f"law: {name}, mean 1")
-    ax.set_xlabel("ignition delay / mean of eq. (6) at the pulse's gap and debris")
+    if pu.delay_law != "weibull_mixture":  # the mixture's shape over its mean changes with the gap: no one curve
+        ax.plot(x, law.pdf(x), color="k", lw=1.5, label=f"law: {name}, mean 1")
+    ax.set_xlabel("ignition delay / the law's mean at the pulse's gap and debris")
     ax.set_ylabel("density")
     ax.set_title("Ignition-delay distribution against its law")
     ax.legend()

@@ -82,7 +82,11 @@ Pulse-level process (``process.model = "pulse"``, not the paper's: it is average
     4e-3 (delay halved), 4e-3 (arcs), 0.04 (bridges): chosen so that the steady debris of
     10 mm^3/min roughing (about 4e-4 of the gap volume) gives about a tenth of arcs and a
     few percent of shorts, the ratios of stable roughing. Thresholds 1 A (open), 10 V
-    (short, below the 25 V burning voltage), 50 ns (arc delay): chosen.
+    (short, below the 25 V burning voltage), 50 ns (arc delay): chosen. The two other delay
+    laws, off by default: ``"sparc"`` has no parameters (its median is SPARC's quadratic in
+    the gap); ``"weibull_mixture"`` splits at the critical gap 9 um (Esteves et al., JMMP
+    7(5), 177, 2023: 8-10 um in wire EDM), over 1 um, with a fast regime of shape 1 and a
+    tenth of eq. (6)'s mean (chosen: the source gives no values for these).
 Servo motions
     Off: the paper has none. Jump 0.2 mm every 0.5 s at 20 mm/s and a 20 um retract when
     half a window is short circuit: chosen, typical of die-sinking generators.
@@ -214,6 +218,10 @@ def lee2016() -> SystemParams:
             open_current_threshold_a=1.0,
             short_voltage_threshold_v=10.0,
             arc_delay_threshold_s=5.0e-8,
+            mixture_critical_gap_m=9.0e-6,
+            mixture_transition_gap_m=1.0e-6,
+            mixture_fast_shape=1.0,
+            mixture_fast_delay_fraction=0.1,
         ),
         motions=MotionParams(
             jump_enabled=False,

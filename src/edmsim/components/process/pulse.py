@@ -16,9 +16,12 @@ Each pulse, at its start:
   clean gap not yet deionised in the off time (chosen; arcs rise with contamination,
   Schumacher, CIRP Annals 39(1), 1990);
 * else a spark whose **ignition delay** is drawn by inverse CDF (:func:`ignition_delay_draw_s`)
-  with the mean of eq. (6) shortened by debris, :math:`\\bar t_d = t_d(\\delta) / (1 + c / c_d)`
-  (chosen: debris lowers the breakdown strength, Schumacher 1990); a delay beyond the
-  generator's ``open_timeout_s`` makes an **open** pulse.
+  from ``pulse.delay_law`` with the law's mean at the gap shortened by debris,
+  :math:`\\bar t_d = t_d(\\delta) / (1 + c / c_d)` (chosen: debris lowers the breakdown
+  strength, Schumacher 1990); a delay beyond the generator's ``open_timeout_s`` makes an
+  **open** pulse. The laws: exponential or Weibull with the mean of eq. (6); SPARC's hazard
+  (:func:`sparc_median_delay_s`); a two-regime Weibull mixture with a critical gap
+  (:func:`mixture_fast_weight`).
 
 A discharge removes a lognormal crater of mean :math:`C \\alpha V_{arc} I t_{on}` (eq. 5 per
 discharge, so that the mean rate is eq. (5) with ``F_s = 1 / (t_d + t_on + t_off)``); an arc
@@ -55,7 +58,14 @@ OPEN, NORMAL, ARC, SHORT = 0, 1, 2, 3
 STATE_NAMES = ("open", "normal", "arc", "short")
 PENDING = -1.0  # the next pulse is not drawn yet; it starts at the pulse-start slot
 DRAWS_PER_PULSE = 8
-D_BRIDGE, D_ARC, D_DELAY, D_CRATER1, D_CRATER2 = 0, 1, 2, 3, 4
+D_BRIDGE, D_ARC, D_DELAY, D_CRATER1, D_CRATER2, D_REGIME = 0, 1, 2, 3, 4, 5
+DELAY_LAWS = ("exponential", "weibull", "sparc", "weibull_mixture")
+"""The ignition-delay laws of ``pulse.delay_law``, by their code in the parameter vector."""
+LAW_EXPONENTIAL, LAW_WEIBULL, LAW_SPARC, LAW_MIXTURE = range(len(DELAY_LAWS))
+SPARC_A_S_PER_M2, SPARC_B_S_PER_M, SPARC_C_S = 0.48e-6 / 1e-12, -3.69e-6 / 1e-6, 14.05e-6
+"""SPARC's median delay ``0.48 g^2 - 3.69 g + 14.05`` (µs, g in µm) in SI: s/m², s/m, s."""
+SPARC_VERTEX_GAP_M = -SPARC_B_S_PER_M / (2.0 * SPARC_A_S_PER_M2)
+"""The gap of the SPARC quadratic's minimum (3.84 µm): below it the median is held (chosen)."""
 GAP_FLOOR_M = 1e-6  # the narrowest gap of the debris and flushing laws (contact holds debris in the roughness)
 LOG_FIELDS = ("start_s", "ignition_delay_s", "state", "crater_m3", "end_s", "gap_m", "law_mean_delay_s")
 L_START, L_DELAY, L_STATE, L_CRATER, L_END, L_GAP, L_MEAN = range(len(LOG_FIELDS))
@@ -65,15 +75,16 @@ PARAMS = (
     "open_circuit_voltage_v", "arc_voltage_v", "short_circuit_voltage_v", "gap_current_a", "pulse_on_time_s",
     "pulse_off_time_s", "removal_constant", "material_factor_m3_per_j", "electrode_area_m2", "breakdown_coefficient",
     "breakdown_exponent", "reference_gap_m",
-    "window_s", "seed", "weibull", "weibull_shape", "weibull_scale_per_mean", "open_timeout_s", "crater_sigma",
+    "window_s", "seed", "delay_law", "weibull_shape", "weibull_scale_per_mean", "open_timeout_s", "crater_sigma",
     "arcs_on", "clean_arc_probability", "arc_removal_fraction", "debris_on", "flushing_time_s",
     "debris_delay_fraction", "debris_arc_fraction", "debris_bridge_fraction",
     "open_current_threshold_a", "short_voltage_threshold_v", "arc_delay_threshold_s", "wear_ratio",
+    "mixture_critical_gap_m", "mixture_transition_gap_m", "mixture_fast_shape", "mixture_fast_scale_per_mean",
 )
 (
     VMAX, VARC, VSHORT, IGAP, TON, TOFF, CREM, ALPHA, AREA, BDC, BDE, GAP_REF,
-    WINDOW, SEED, WEIBULL, WSHAPE, WSCALE, TIMEOUT, CSIGMA, ARCS_ON, P_CLEAN, ARC_REM, DEBRIS_ON, TFLUSH,
-    C_DELAY, C_ARC, C_BRIDGE, THR_OPEN, THR_SHORT, THR_ARC, WEAR,
+    WINDOW, SEED, LAW, WSHAPE, WSCALE, TIMEOUT, CSIGMA, ARCS_ON, P_CLEAN, ARC_REM, DEBRIS_ON, TFLUSH,
+    C_DELAY, C_ARC, C_BRIDGE, THR_OPEN, THR_SHORT, THR_ARC, WEAR, MIX_GAP, MIX_WIDTH, MIX_SHAPE, MIX_SCALE,
 ) = slots(PARAMS, *PARAMS)
 
 MEMORY = (
@@ -93,7 +104,7 @@ REPLAYED = MEMORY[3:]  # recorded under their own names, with the window voltage
 SIGNALS = (
     Signal("workpiece_position_m", "workpiece surface position w"),
     Signal("gap_m", "gap between the worn electrode tip and the workpiece, z + wear - w"),
-    Signal("ignition_delay_s", "mean ignition delay of the law: eq. (6) shortened by debris"),
+    Signal("ignition_delay_s", "mean ignition delay of the law (eq. (6), or SPARC's) shortened by debris"),
     Signal("gap_voltage_v", "the pulse window's mean gap voltage"),
     Signal("debris_fraction", "debris volume fraction of the gap"),
     Signal("debris_time_s", "time of the debris value"),
@@ -132,11 +143,13 @@ def pack(params: SystemParams) -> tuple[float, ...]:
         pr.open_circuit_voltage_v, pr.arc_voltage_v, pr.short_circuit_voltage_v, pr.gap_current_a, pr.pulse_on_time_s,
         pr.pulse_off_time_s, pr.removal_constant, pr.material_factor_m3_per_j, pr.electrode_area_m2,
         pr.breakdown_coefficient, pr.breakdown_exponent, reference_gap_m(params),
-        pu.window_s, float(pu.seed), float(pu.delay_law == "weibull"), pu.weibull_shape,
+        pu.window_s, float(pu.seed), float(DELAY_LAWS.index(pu.delay_law)), pu.weibull_shape,
         weibull_scale_per_mean(pu.weibull_shape), pu.open_timeout_s, math.sqrt(math.log1p(pu.crater_cv**2)),
         float(pu.arcs_enabled), clean_arcs, pu.arc_removal_fraction, float(pu.debris_enabled), pu.flushing_time_s,
         pu.debris_delay_fraction, pu.debris_arc_fraction, pu.debris_bridge_fraction,
         pu.open_current_threshold_a, pu.short_voltage_threshold_v, pu.arc_delay_threshold_s, pr.wear_ratio,
+        pu.mixture_critical_gap_m, pu.mixture_transition_gap_m, pu.mixture_fast_shape,
+        pu.mixture_fast_delay_fraction * weibull_scale_per_mean(pu.mixture_fast_shape),
     )
 
 
@@ -158,7 +171,7 @@ COMPONENT = Component(
 # --- the laws ----------------------------------------------------------------------------------
 @jit
 def ignition_delay_draw_s(u: float, mean_s: float, weibull: bool, shape: float, scale_per_mean: float) -> float:
-    """Inverse CDF of the ignition-delay law at ``u`` in [0, 1).
+    """Inverse CDF of an exponential or Weibull delay law of mean ``mean_s`` at ``u`` in [0, 1).
 
     Exponential (the statistical time lag of breakdown, von Laue 1925; Kunieda et al., CIRP
     Annals 54(2), 2005), :math:`F(t) = 1 - e^{-t/\\bar t}`:
@@ -174,6 +187,54 @@ def ignition_delay_draw_s(u: float, mean_s: float, weibull: bool, shape: float, 
     if weibull:
         return mean_s * scale_per_mean * hazard ** (1.0 / shape)
     return mean_s * hazard
+
+
+@jit
+def sparc_median_delay_s(gap_m: float) -> float:
+    """SPARC's ignition law (E. Gonzalez Sanchez, github.com/geduardo/SPARC, its ignition
+    module): a constant hazard :math:`\\lambda = \\ln 2 / (0.48 g^2 - 3.69 g + 14.05)` per µs
+    with ``g`` the gap in µm, i.e. an exponential delay whose median is the denominator, in µs.
+
+    SPARC applies it above its 2 µm hard-short gap; the quadratic has no real root (it stays
+    positive) and its minimum, 6.96 µs, lies at 3.84 µm, below which it would lengthen as the
+    gap narrows: the median is held at the minimum there (chosen)."""
+    g = max(gap_m, SPARC_VERTEX_GAP_M)
+    return (SPARC_A_S_PER_M2 * g + SPARC_B_S_PER_M) * g + SPARC_C_S
+
+
+@jit
+def mixture_fast_weight(gap_m: float, p: np.ndarray) -> float:
+    """The weight of the fast regime of the two-regime Weibull mixture (Esteves, Hensen, Kuffa
+    & Wegener, "Ignition delay time modeling in wire-EDM", JMMP 7(5), 177, 2023: the delay
+    distribution splits into two Weibull regimes at a critical gap of about 8-10 µm):
+    :math:`w = 1 / (1 + e^{(\\delta - \\delta_c) / \\Delta})`, the narrow gap's fast regime
+    giving way to the slow one over ``mixture_transition_gap_m`` (the logistic form, its width,
+    the fast regime's shape and mean are chosen: the source gives no values for them here)."""
+    return 1.0 / (1.0 + math.exp(min((gap_m - p[MIX_GAP]) / p[MIX_WIDTH], 700.0)))
+
+
+@jit
+def law_mean_s(gap_m: float, p: np.ndarray) -> float:
+    """The law's mean delay on a clean gap: eq. (6) (exponential, Weibull and the mixture's slow
+    regime), or SPARC's median over ``ln 2``."""
+    if p[LAW] == LAW_SPARC:
+        return sparc_median_delay_s(gap_m) / math.log(2.0)
+    return ignition_delay_s(gap_m, p[BDC], p[BDE])
+
+
+@jit
+def draw_delay_s(u: float, u_regime: float, gap_m: float, mean_s: float, p: np.ndarray) -> float:
+    """The ignition delay of ``pulse.delay_law`` at ``u`` (``u_regime`` picks the mixture's
+    regime), with ``mean_s`` the law's mean at the gap and debris (:func:`mean_delay_s`): the
+    mixture draws its fast regime, of mean ``mixture_fast_delay_fraction`` times eq. (6)'s and
+    shape ``mixture_fast_shape``, with probability :func:`mixture_fast_weight`, else its slow
+    regime, the Weibull law of eq. (6)'s mean and shape ``weibull_shape``."""
+    law = p[LAW]
+    if law == LAW_MIXTURE:
+        if u_regime < mixture_fast_weight(gap_m, p):
+            return ignition_delay_draw_s(u, mean_s, True, p[MIX_SHAPE], p[MIX_SCALE])
+        return ignition_delay_draw_s(u, mean_s, True, p[WSHAPE], p[WSCALE])
+    return ignition_delay_draw_s(u, mean_s, law == LAW_WEIBULL, p[WSHAPE], p[WSCALE])
 
 
 @jit
@@ -194,8 +255,9 @@ def classify_levels(delay_s: float, discharge_voltage_v: float, current_a: float
 
 @jit
 def mean_delay_s(gap_m: float, debris: float, p: np.ndarray) -> float:
-    """The law's mean ignition delay: eq. (6) shortened by debris, :math:`t_d / (1 + c / c_d)`."""
-    return ignition_delay_s(gap_m, p[BDC], p[BDE]) / (1.0 + debris / p[C_DELAY])
+    """The law's mean ignition delay (:func:`law_mean_s`: eq. (6), or SPARC's) shortened by
+    debris, :math:`t_d / (1 + c / c_d)`; the mixture's slow regime has this mean."""
+    return law_mean_s(gap_m, p) / (1.0 + debris / p[C_DELAY])
 
 
 @jit
@@ -252,7 +314,7 @@ def start_pulse(t_s: float, gap_m: float, on_workpiece: float, c: np.ndarray, p:
         kind = ARC
     else:
         mean_delay = mean_delay_s(gap_m, debris, p)
-        delay = ignition_delay_draw_s(_draw(c, p, D_DELAY), mean_delay, p[WEIBULL] > 0.5, p[WSHAPE], p[WSCALE])
+        delay = draw_delay_s(_draw(c, p, D_DELAY), _draw(c, p, D_REGIME), gap_m, mean_delay, p)
         if delay > p[TIMEOUT]:
             kind, delay = OPEN, p[TIMEOUT]
     crater = 0.0
