@@ -18,8 +18,9 @@ def sparc_craters() -> pd.DataFrame:
     """SPARC's measured craters, one row per current mode: ``mode``, ``current_a``, ``area_um2``,
     ``area_std_um2``, ``depth_um``, ``volume_um3`` and ``volume_std_um3`` (per discharge).
 
-    >>> sparc_craters().loc[0, ["mode", "current_a", "volume_um3"]].tolist()
-    ['I1', 30, 2163.6174]
+    >>> first = sparc_craters().iloc[0]
+    >>> first["mode"], int(first["current_a"]), float(first["volume_um3"])
+    ('I1', 30, 2163.6174)
     """
     with resources.files(__package__).joinpath("sparc_craters.csv").open(encoding="utf-8") as f:
         return pd.read_csv(f, comment="#")
