@@ -68,6 +68,7 @@ PHYSICAL_SIGN: dict[str, dict[str, str]] = {
         "reference_ignition_delay_s": "positive",
         "control_gain_m_per_v": "positive",
         "voltage_filter_time_s": "non-negative",
+        "wear_ratio": "non-negative",
     },
     "pulse": {
         "window_s": "positive",
@@ -84,6 +85,10 @@ PHYSICAL_SIGN: dict[str, dict[str, str]] = {
         "open_current_threshold_a": "positive",
         "short_voltage_threshold_v": "positive",
         "arc_delay_threshold_s": "non-negative",
+        "mixture_critical_gap_m": "positive",
+        "mixture_transition_gap_m": "positive",
+        "mixture_fast_shape": "positive",
+        "mixture_fast_delay_fraction": "positive",
     },
     "motions": {
         "jump_height_m": "positive",

@@ -263,6 +263,36 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
         "Fuzzy output scale: the command of the singleton 'positive big'", (1.0, 200.0),
         "chosen: up to the amplifier limit (its typical range)",
     ),
+    "controller.closed_loop_frequency_rad_s": (
+        "Self-tuning regulator: natural frequency ω_n of the placed dominant closed-loop pole pair", (10.0, 2e3),
+        "chosen: around the lee2016 PID's EDM-loop bandwidth (35 ms settling), below the 1 kHz sampling",
+    ),
+    "controller.closed_loop_damping": (
+        "Self-tuning regulator: damping ratio ζ of the placed dominant pole pair", (0.4, 2.0),
+        "Åström & Wittenmark, Adaptive Control (1995), ch. 3: well-damped dominant poles, ζ about 0.7-1",
+    ),
+    "controller.observer_frequency_rad_s": (
+        "Self-tuning regulator: frequency ω_o of the double real observer pole (faster than the dominant pair)",
+        (20.0, 1e4), "chosen: two to ten times the dominant frequency (Åström & Wittenmark 1995, ch. 3)",
+    ),
+    "controller.forgetting_factor": (
+        "Self-tuning regulator: RLS forgetting factor λ (memory of about 1 / (1 - λ) samples)", (0.95, 0.999),
+        "Åström & Wittenmark, Adaptive Control (1995), ch. 2: 0.95-0.999",
+    ),
+    "controller.initial_covariance": (
+        "Self-tuning regulator: initial RLS covariance P_0 (times the identity, on scaled regressors); also the "
+        "bound of trace(P) / 4", (0.1, 1e4),
+        "chosen: a weak prior that RLS overrides in tens of samples",
+    ),
+    "controller.adaptation_band_m": (
+        "Self-tuning regulator: the estimate is updated only while |error| stays below this (eq. (7) saturates "
+        "beyond: open gap, short circuit); also the scale of the error regressors", (1e-7, 1e-4),
+        "chosen: inside the short-circuit error K_c V_ref (8 µm in lee2016)",
+    ),
+    "controller.estimate_range_factor": (
+        "Self-tuning regulator: the estimated loop gain is projected to within this factor of its drive prior",
+        (2.0, 1e3), "chosen: a decade either side of the linear drive's gain",
+    ),
     # process, eqs. (5)-(7)
     "process.open_circuit_voltage_v": ("Open-circuit voltage V_max of the generator, eq. (7)", (80.0, 300.0), _GEN),
     "process.arc_voltage_v": (
@@ -308,6 +338,14 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
         "Sparking frequency F_s of eq. (5): 'ignition_delay' 1 / (t_d + t_on + t_off) or 'fixed' 1 / (t_on + t_off)",
         None, "a choice",
     ),
+    "process.wear_ratio": (
+        "Relative electrode wear: electrode volume lost per workpiece volume removed, over the electrode area "
+        "(0: no wear)", (1e-3, 0.5),
+        "below 1 % for a positive graphite or copper electrode on steel with long pulses (carbon deposition: "
+        "Mohri et al., CIRP Annals 44(1), 1995; Kunieda et al., CIRP Annals 54(2), 2005); a few to tens of percent "
+        "with short finishing pulses or a negative electrode (MODEL.md; the wear ratio rises with the pulse "
+        "frequency: Juvkam-Wold, MIT thesis, 1967); lee2016: 0, chosen (the paper has no wear)",
+    ),
     # pulse-level process and servo motions (components/process/pulse.py, components/servo_motions.py)
     "process.model": ("EDM process: 'average' (eqs. 5-7) or 'pulse' (stochastic pulse train)", None,
                       "chosen: average is the paper's"),
@@ -315,8 +353,13 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
                        "chosen: a few to tens of pulse periods, below the 0.2 ms sensor filter"),
     "pulse.seed": ("Seed of the counter-based random numbers (SplitMix64); same seed, same run to the bit", (0.0, 1e6),
                    "chosen: any whole number below 2**53; seeds 0 .. N-1 for N runs"),
-    "pulse.delay_law": ("Law of the ignition delay: 'exponential' (Laue) or 'weibull'", None,
-                        "von Laue 1925; Kunieda et al., CIRP Annals 54(2), 2005; IEC 62539 for Weibull"),
+    "pulse.delay_law": (
+        "Law of the ignition delay: 'exponential' (Laue) or 'weibull' with eq. (6)'s mean, 'sparc' (SPARC's hazard "
+        "ln 2 / (0.48 g² - 3.69 g + 14.05) per µs, g in µm) or 'weibull_mixture' (two Weibull regimes split at a "
+        "critical gap)", None,
+        "von Laue 1925; Kunieda et al., CIRP Annals 54(2), 2005; IEC 62539 for Weibull; SPARC (github.com/geduardo/"
+        "SPARC, MIT); Esteves et al., JMMP 7(5), 177, 2023 for the mixture",
+    ),
     "pulse.weibull_shape": ("Weibull shape k of the ignition delay (k = 1 is exponential)", (1.0, 4.0),
                             "IEC 62539 / IEEE 930: breakdown-time shapes of a few"),
     "pulse.open_timeout_s": ("Longest wait for breakdown before the generator ends the pulse as open", (1e-5, 1e-2),
@@ -344,6 +387,22 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
                                         "chosen: below the 20-25 V burning voltage of a spark"),
     "pulse.arc_delay_threshold_s": ("A discharge with a shorter ignition delay is an arc", (0.0, 5e-7),
                                     "chosen: delay-based arc detection, as pulse discriminators do"),
+    "pulse.mixture_critical_gap_m": (
+        "Weibull mixture: the critical gap where the fast regime gives way to the slow one", (5e-6, 2e-5),
+        "Esteves, Hensen, Kuffa & Wegener, JMMP 7(5), 177, 2023: about 8-10 µm in wire EDM",
+    ),
+    "pulse.mixture_transition_gap_m": (
+        "Weibull mixture: width of the logistic switch between the regimes around the critical gap", (1e-7, 5e-6),
+        "chosen: the source gives a critical value, not a width",
+    ),
+    "pulse.mixture_fast_shape": (
+        "Weibull mixture: shape of the fast (narrow-gap) regime; the slow regime's is weibull_shape", (0.5, 4.0),
+        "chosen: the source gives no value here",
+    ),
+    "pulse.mixture_fast_delay_fraction": (
+        "Weibull mixture: mean delay of the fast regime over eq. (6)'s (the slow regime's)", (0.01, 1.0),
+        "chosen: the source gives no value here",
+    ),
     "motions.jump_enabled": ("Periodic jump (retract and approach) for flushing", None, "chosen: off by default"),
     "motions.jump_height_m": ("Jump height above the working position", (5e-5, 2e-3), "chosen: 0.05-2 mm jumps"),
     "motions.jump_period_s": ("Time from one jump's start to the next", (0.05, 5.0), "chosen: jumps every 0.1-few s"),

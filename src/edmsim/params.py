@@ -276,6 +276,8 @@ class ProcessParams(_Block):
 
     The controller sees eq. (7) through a first-order averaging filter of time constant
     ``voltage_filter_time_s`` (0: none), as a real gap-voltage sensor averages over pulses.
+    The electrode loses ``wear_ratio`` times the workpiece volume it removes (0: no wear), and
+    the gap is measured from its worn tip.
     """
 
     section: ClassVar[str] = "process"
@@ -297,6 +299,7 @@ class ProcessParams(_Block):
         metadata=_rule(choices=("ignition_delay", "fixed"))
     )
     model: Literal["average", "pulse"] = field(default="average", metadata=_rule(choices=("average", "pulse")))
+    wear_ratio: float = _num(ge=0, le=10, default=0.0)
 
     def _check(self) -> None:
         if self.arc_voltage_v >= self.open_circuit_voltage_v:
@@ -337,14 +340,16 @@ class PulseParams(_Block):
 
     The generator's on-time, off-time, open-circuit voltage, discharge current and arc
     (burning) voltage are those of ``[process]``. Every pulse draws its ignition delay from
-    ``delay_law`` with the mean of eq. (6), shortened by debris; the laws are documented in
-    :mod:`edmsim.components.process.pulse`.
+    ``delay_law`` with the law's mean at the gap (eq. (6), or SPARC's hazard), shortened by
+    debris; the laws are documented in :mod:`edmsim.components.process.pulse`.
     """
 
     section: ClassVar[str] = "pulse"
     window_s: float = _num(gt=0)
     seed: int = _num(ge=0, le=2**53 - 1)
-    delay_law: Literal["exponential", "weibull"] = field(metadata=_rule(choices=("exponential", "weibull")))
+    delay_law: Literal["exponential", "weibull", "sparc", "weibull_mixture"] = field(
+        metadata=_rule(choices=("exponential", "weibull", "sparc", "weibull_mixture"))
+    )
     weibull_shape: float = _num(gt=0, le=100)
     open_timeout_s: float = _num(gt=0)
     crater_cv: float = _num(ge=0, le=10)
@@ -359,6 +364,10 @@ class PulseParams(_Block):
     open_current_threshold_a: float = _num(gt=0)
     short_voltage_threshold_v: float = _num(gt=0)
     arc_delay_threshold_s: float = _num(ge=0)
+    mixture_critical_gap_m: float = _num(gt=0, default=9.0e-6)
+    mixture_transition_gap_m: float = _num(gt=0, default=1.0e-6)
+    mixture_fast_shape: float = _num(gt=0, le=100, default=1.0)
+    mixture_fast_delay_fraction: float = _num(gt=0, default=0.1)
 
 
 @dataclass(frozen=True, kw_only=True)

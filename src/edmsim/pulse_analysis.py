@@ -258,16 +258,21 @@ def depth_trace(result: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
     return result.time_s, -result["workpiece_position_m"]
 
 
-def delay_law(params: SystemParams) -> tuple[Any, str]:
+def delay_law(params: SystemParams) -> tuple[Any | None, str]:
     """The ignition-delay law of ``params.pulse`` scaled to mean 1 (a frozen SciPy
-    distribution) and its name: Weibull of shape ``k``, or the exponential (Weibull's k = 1)."""
+    distribution) and its name: Weibull of shape ``k``, or the exponential (Weibull's k = 1,
+    also SPARC's constant hazard). The Weibull mixture has no one such law, since its shape
+    over its mean changes with the gap: it gives ``None``."""
     from scipy import stats
 
     pu = params.pulse
+    if pu.delay_law == "weibull_mixture":
+        return None, "Weibull mixture"
     weibull = pu.delay_law == "weibull"
     k = pu.weibull_shape if weibull else 1.0
     law = stats.weibull_min(k, scale=pulse.weibull_scale_per_mean(k))
-    return law, f"Weibull, k = {k:g}" if weibull else "exponential"
+    name = f"Weibull, k = {k:g}" if weibull else ("SPARC, exponential" if pu.delay_law == "sparc" else "exponential")
+    return law, name
 
 
 class DelayHistogram:
@@ -278,7 +283,8 @@ class DelayHistogram:
 
     def __init__(self, params: SystemParams, bins: int = 60) -> None:
         self.law, self.law_name = delay_law(params)
-        self.edges = np.linspace(0.0, float(self.law.ppf(0.995)), bins + 1)
+        top = self.law.ppf(0.995) if self.law is not None else -np.log(0.005)  # the exponential's
+        self.edges = np.linspace(0.0, float(top), bins + 1)
         self.counts = np.zeros(bins, dtype=np.int64)
         self.total = 0
         """Every delay added, those beyond the last bin too."""

@@ -117,7 +117,8 @@ def plot_delay_histogram(histogram: DelayHistogram, ax: Axes | None = None) -> A
     ax.stairs(histogram.density, edges, fill=True, color="tab:blue", alpha=0.6,
               label=f"{histogram.total} drawn delays")
     x = np.linspace(0.0, edges[-1], 300)
-    ax.plot(x, histogram.law.pdf(x), color="k", lw=1.5, label=f"law: {histogram.law_name}, mean 1")
+    if histogram.law is not None:  # the Weibull mixture's shape over its mean changes with the gap
+        ax.plot(x, histogram.law.pdf(x), color="k", lw=1.5, label=f"law: {histogram.law_name}, mean 1")
     ax.set_xlabel("ignition delay / mean of eq. (6) at the pulse's gap and debris")
     ax.set_ylabel("density")
     ax.set_title("Ignition-delay distribution against its law")
