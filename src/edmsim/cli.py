@@ -1,5 +1,5 @@
 """The ``edmsim`` command line: ``params``, ``simulate``, ``reproduce``, ``sweep``, ``tune``,
-``fit``, ``compare``, ``app``, ``pulse``, ``machine`` and ``cache``.
+``fit``, ``compare``, ``app``, ``export-fmu``, ``pulse``, ``machine`` and ``cache``.
 
 Every bad input (unknown preset, bad config file, unknown experiment or model) ends in one
 sentence on stderr, ``Error: ...``, and a non-zero exit status, never a traceback.
@@ -109,7 +109,9 @@ def _show_warning(
 ) -> None:
     """A :class:`PlausibilityWarning` or :class:`CacheWarning` as one line ``Warning: ...`` on
     stderr; others as Python shows them."""
-    if issubclass(category, (PlausibilityWarning, CacheWarning)):
+    from .fmu import FmuWarning
+
+    if issubclass(category, (PlausibilityWarning, CacheWarning, FmuWarning)):
         click.echo(f"Warning: {message}", err=True)
     else:
         click.echo(warnings.formatwarning(message, category, filename, lineno, line), err=True, nl=False)
@@ -465,6 +467,22 @@ def app(config: Path | None, preset: str | None, host: str, port: int, show: boo
         serve(host, port, base=system, show=show)
     except OSError as err:
         raise click.ClickException(f"cannot serve on {host}:{port}: {err.strerror or err}.") from None
+
+
+@main.command("export-fmu")
+@_source_options
+@click.option("--experiment", type=click.Choice(list(EXPERIMENTS)), default="edm", show_default=True,
+              help="The system the FMU runs.")
+@click.option("--fmi", type=click.Choice(["2", "3"]), default="2", show_default=True,
+              help="FMI version: 2 (pythonfmu) or 3 (pythonfmu3).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="The FMU file, NAME.fmu.")
+def export_fmu(config: Path | None, preset: str | None, experiment: str, fmi: str, out: Path) -> None:
+    """Write a co-simulation FMU of one experiment (every parameter an FMU parameter; docs/fmu.md)."""
+    from .fmu import export_fmu as write_fmu
+
+    system, source = _load(config, preset)
+    write_fmu(system, experiment, out, fmi=int(fmi))
+    click.echo(f"Wrote {out}: FMI {fmi}.0 co-simulation FMU of the {experiment} experiment on {source}.")
 
 
 @main.group()
