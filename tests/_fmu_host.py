@@ -11,6 +11,7 @@ FMU logged.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from typing import Any
 
@@ -38,7 +39,8 @@ def main(argv: list[str]) -> dict[str, Any]:
         if tune is None:
             result = simulate_fmu(fmu, stop_time=stop_s, step_size=step_s, output_interval=step_s, output=OUTPUTS,
                                   start_values=start, logger=logger, debug_logging=True)
-            out["rows"] = [[float(row[0]), *map(float, list(row)[1:])] for row in result]
+            columns = [result["time"], *(result[name] for name in OUTPUTS)]
+            out["rows"] = [list(map(float, row)) for row in zip(*columns, strict=True)]
         else:
             out["rows"] = _tuned(fmu, fmi, stop_s, step_s, start, float(tune[0]), _pairs(tune[1:]), logger)
     except Exception as err:  # what an importing tool sees: the failed call and its status
@@ -76,4 +78,9 @@ def _tuned(fmu: str, fmi: int, stop_s: float, step_s: float, start: dict[str, fl
 
 
 if __name__ == "__main__":
-    print(json.dumps(main(sys.argv[1:])))
+    print(json.dumps(main(sys.argv[1:])), flush=True)
+    # The pythonfmu and pythonfmu3 wrappers corrupt the C heap of a Python host: the process
+    # aborts at exit ("corrupted double-linked list", in libgfortran's exit handler), after the
+    # FMU's work is done, in most FMI 2 runs and about one FMI 3 run in ten (docs/fmu.md,
+    # "Limits"). Ending here keeps that known defect out of what these tests judge.
+    os._exit(0)

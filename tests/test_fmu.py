@@ -111,7 +111,8 @@ def test_a_rail_lowered_mid_run_limits_the_motor_voltage_from_that_step_on(
     plain, tuned = np.array(servo_runs[fmi, "plain"]["rows"]), np.array(servo_runs[fmi, "tuned"]["rows"])
     assert servo_runs[fmi, "tuned"]["error"] is None
     before, after = plain[:, 0] <= TUNE_AT_S + 1e-12, plain[:, 0] > TUNE_AT_S + 1e-12
-    np.testing.assert_array_equal(tuned[before], plain[before])  # the same run up to the change
+    # the same run up to the change (fmpy's loop and this one round the communication times apart)
+    np.testing.assert_allclose(tuned[before], plain[before], rtol=1e-12, atol=0)
     assert np.max(np.abs(plain[after, 2])) > RAIL_V + 1.0  # the untouched run drives past the new rail
     assert np.max(np.abs(tuned[after, 2])) <= RAIL_V * (1 + 1e-12)  # amplifier output = sat(dz(u)): within the rail
     assert np.max(np.abs(tuned[after, 1] - plain[after, 1])) > 1e-7  # and the electrode moves slower
@@ -125,7 +126,8 @@ def test_a_bad_parameter_is_a_logged_sentence_and_the_run_fails_cleanly(
     run = servo_runs[fmi, "bad"]
     sentence = "friction.breakaway_torque_nm = 0.001 is not allowed: it must be >= friction.coulomb_torque_nm (0.002)."
     assert [3, sentence] in run["messages"]  # status 3: error
-    assert len(run.get("rows") or []) <= 1  # no step was taken
+    rows = np.array(run.get("rows") or [[0.0, np.nan, np.nan]])
+    assert np.all(rows[:, 0] == 0.0) and np.all(np.isnan(rows[:, 1:]))  # no step taken, no made-up output
     if fmi == 3:
         assert run["error"] == "fmi3DoStep failed with status 3 (error)."
     # FMI 2 through pythonfmu can only report fmi2Discard from a step, on which fmpy ends the run

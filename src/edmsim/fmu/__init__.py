@@ -314,7 +314,8 @@ def model_identifier(experiment: str) -> str:
 def _script(identifier: str, fmi: int) -> str:
     if fmi == 2:
         return (f'"""edmsim FMU (FMI 2.0), written by edmsim export-fmu."""\n'
-                f"from pythonfmu import Fmi2Slave\n\nfrom edmsim.fmu.slaves import Fmi2Adapter\n\n\n"
+                f"from pythonfmu import Fmi2Slave\n\nfrom edmsim.fmu.slaves import Fmi2Adapter, pin_module_dict\n\n"
+                f"pin_module_dict(globals())  # the wrapper releases this dict once per instance\n\n\n"
                 f"class {identifier}(Fmi2Adapter, Fmi2Slave):\n    pass\n")
     return (f'"""edmsim FMU (FMI 3.0), written by edmsim export-fmu."""\n'
             f"from pythonfmu3 import Fmi3Slave\n\nfrom edmsim.fmu.slaves import Fmi3Adapter\n\n\n"

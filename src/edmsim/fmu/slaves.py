@@ -9,8 +9,10 @@ logged sentence and an FMI error status, so that an importing tool never sees a 
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement
@@ -21,7 +23,7 @@ from ..params import ParameterError
 from ..result import SimulationError
 from . import CONFIG_FILE, FmuModel, Variable
 
-__all__ = ["Fmi2Adapter", "Fmi3Adapter", "COMMUNICATION_STEP_S"]
+__all__ = ["Fmi2Adapter", "Fmi3Adapter", "COMMUNICATION_STEP_S", "pin_module_dict"]
 
 COMMUNICATION_STEP_S = 1e-4
 """The default experiment's communication step."""
@@ -40,6 +42,20 @@ def _description(model: FmuModel) -> str:
     parts = ", ".join(c.name for c in model.system.components)
     return (f"edmsim: {spec.plain_title} ({spec.figure} of Lee et al. 2016), co-simulation of the compiled "
             f"system [{parts}]. Modes are integers, their values named in each description.")
+
+
+def pin_module_dict(namespace: dict[str, Any]) -> None:
+    """Take one more reference to ``namespace``, the dict of an FMI 2 script's module.
+
+    pythonfmu 0.7's wrapper, on each instantiation, looks up the slave class through
+    ``PyModule_GetDict`` (a borrowed reference) and then releases that dict as if it owned
+    it. The dict of a script with no functions of its own, like the one edmsim writes, has
+    one reference, so the first instance freed it. fmpy's second instance of one FMU then
+    failed ("module has no attribute 'edmsim_edm'"), and a host process aborted at exit
+    ("corrupted double-linked list"). The script pins its dict once when it is imported (for
+    the first instance), and each instance pins it again for the next one; at build time
+    this keeps a reference too many, which costs nothing."""
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(namespace))
 
 
 def _sentence(err: BaseException) -> str:
@@ -125,6 +141,7 @@ class Fmi2Adapter(_Adapter):
         from pythonfmu.default_experiment import DefaultExperiment
 
         super().__init__(**kwargs)
+        pin_module_dict(sys.modules[type(self).__module__].__dict__)  # for the next instance
         model = _load(getattr(self, "resources", None))
         self.model = model
         self.description = _description(model)
