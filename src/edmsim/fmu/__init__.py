@@ -186,17 +186,17 @@ class FmuModel:
     """The run behind an FMU's variables: parameters set before (or, where tunable, between)
     steps, inputs held over each step, outputs read after it.
 
+    Errors a user can act on (a bad parameter value, a solver failure) are raised as
+    :class:`~edmsim.params.ParameterError` or :class:`~edmsim.result.SimulationError`, one
+    sentence each, and the run stays where it was; the FMI adapters log that sentence and
+    return an error status.
+
     Parameters
     ----------
     params
         The exported parameter set (its values are the parameters' start values).
     experiment
         ``"servo"``, ``"edm"`` or ``"open-loop"``.
-
-    Errors a user can act on (a bad parameter value, a solver failure) are raised as
-    :class:`~edmsim.params.ParameterError` or :class:`~edmsim.result.SimulationError`, one
-    sentence each, and the run stays where it was; the FMI adapters log that sentence and
-    return an error status.
     """
 
     def __init__(self, params: SystemParams, experiment: str) -> None:
@@ -303,7 +303,7 @@ class FmuModel:
             session.retune(params)
         for slot, value in self._held(session.params).items():
             session.p[slot] = value
-        session.advance_to(session.time_s + step_size_s)
+        session.advance_to(current_time_s + step_size_s)  # the master's clock
 
 
 def model_identifier(experiment: str) -> str:

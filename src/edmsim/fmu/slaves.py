@@ -112,6 +112,7 @@ class _Adapter:
         return store
 
     def exit_initialization_mode(self) -> bool:
+        """Start the run with the values set so far (a bad one is logged, and fails the first step)."""
         if self._failure is None:
             try:
                 self.model.initialise()
@@ -120,6 +121,7 @@ class _Adapter:
         return self._failure is None
 
     def _step(self, current_time: float, step_size: float) -> bool:
+        """One communication step; False (with the sentence logged) if it, or an earlier call, failed."""
         if self._failure is not None:
             self.log(self._failure, self._status("error"))  # type: ignore[attr-defined]
             return False
@@ -197,6 +199,7 @@ class Fmi2Adapter(_Adapter):
         return root
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        """Advance to ``current_time + step_size``; False makes pythonfmu return ``fmi2Discard``."""
         return self._step(current_time, step_size)
 
 
@@ -257,6 +260,7 @@ class Fmi3Adapter(_Adapter):
         return root
 
     def do_step(self, current_time: float, step_size: float) -> Any:
+        """Advance to ``current_time + step_size``; a failure returns ``fmi3Error``."""
         from pythonfmu3 import Fmi3StepResult
 
         if not self._step(current_time, step_size):
