@@ -1,7 +1,7 @@
-"""Write the measured numbers of the README and the docs from the commands that measure them.
+"""Write the measured numbers of the docs from the commands that measure them.
 
-Every number the README's Tuning, Calibration and comparison sections and
-``docs/findings_calibration.md`` quote sits in a marked block::
+Every number that ``docs/guide/tuning.md`` (tune, compare), ``docs/guide/calibration.md``
+and ``docs/findings_calibration.md`` quote sits in a marked block::
 
     <!-- numbers:NAME -->
     *Written by `python scripts/write_numbers.py` from `edmsim ...`.*
@@ -207,7 +207,7 @@ def _read_json(path: Path) -> Any:
 
 # --- edmsim tune --------------------------------------------------------------------------------------
 def render_tune_example(work: Path) -> str:
-    """The README's tune example: candidates, cost, steady-state error, ITAE, settling."""
+    """The tune example (docs/guide/tuning.md): candidates, cost, steady-state error, ITAE, settling."""
     doc = _read_json(work / "tune1" / "tune.json")
     before, after = doc["metrics_before"], doc["metrics_after"]
     plants = f" on {doc['robust_samples']} plants" if doc["robust_samples"] > 1 else ""
@@ -537,7 +537,7 @@ def _range(low: float, high: float) -> str:
 
 
 def render_findings_summary(work: Path) -> str:
-    """The README's findings sentence: what held within the cited ranges and beyond."""
+    """The findings sentence (docs/guide/calibration.md): what held within the cited ranges and beyond."""
     first, wide = _searches(work)
     findings = list(first.findings)
     every = np.logical_and.reduce([first.held(g) for g in findings])
@@ -683,7 +683,7 @@ class Preset:
 
 
 def preset() -> Preset:
-    """The constants, from the preset's values by the model's equations (README, "The model")."""
+    """The constants, from the preset's values by the model's equations (docs/guide/model.md)."""
     import edmsim
     from edmsim.components.controllers.pid import PIDParams
     from edmsim.components.gap_sensor import reference_gap_m
@@ -1063,12 +1063,13 @@ class Block:
 
 _FINDINGS = ("findings1", "findings2")
 _CALIBRATION = "docs/findings_calibration.md"
+_TUNING = "docs/guide/tuning.md"
 BLOCKS = {block.name: block for block in (
-    Block("tune-example", "README.md", ("tune1",), render_tune_example),
-    Block("findings-summary", "README.md", _FINDINGS, render_findings_summary),
-    Block("compare-servo", "README.md", ("compare1",), lambda w: render_compare_loop(w, "servo")),
-    Block("compare-edm", "README.md", ("compare1",), lambda w: render_compare_loop(w, "edm")),
-    Block("compare-budget", "README.md", ("compare1", "compare2"), render_compare_budget),
+    Block("tune-example", _TUNING, ("tune1",), render_tune_example),
+    Block("findings-summary", "docs/guide/calibration.md", _FINDINGS, render_findings_summary),
+    Block("compare-servo", _TUNING, ("compare1",), lambda w: render_compare_loop(w, "servo")),
+    Block("compare-edm", _TUNING, ("compare1",), lambda w: render_compare_loop(w, "edm")),
+    Block("compare-budget", _TUNING, ("compare1", "compare2"), render_compare_budget),
     Block("findings-answer", _CALIBRATION, _FINDINGS, render_findings_answer),
     Block("findings-searches", _CALIBRATION, _FINDINGS, render_findings_searches),
     Block("findings-feasibility-1", _CALIBRATION, ("findings1",), lambda w: render_findings_feasibility(w, 1)),
@@ -1086,7 +1087,7 @@ BLOCKS = {block.name: block for block in (
     Block("findings-stuck", _CALIBRATION, (*_FINDINGS, "stuck"), render_findings_stuck, preset=True),
     Block("findings-sensitivity", _CALIBRATION, ("findings1",), render_findings_sensitivity),
 )}
-"""Every marked block of the README and the docs, by name."""
+"""Every marked block of the documents, by name."""
 
 
 def source_line(block: Block) -> str:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import dataclasses
 import http.client
 import json
 import math
@@ -27,7 +28,7 @@ from tornado.ioloop import IOLoop
 
 pytest.importorskip("panel")
 
-from edmsim import SystemParams, load_config, simulate
+from edmsim import ParameterError, SystemParams, load_config, simulate
 from edmsim.app import (
     PLOT_ROWS,
     REDRAW_PAUSE_MS,
@@ -186,8 +187,8 @@ def test_the_downloaded_toml_runs_with_simulate_config_and_gives_the_pages_metri
 def test_sliders_that_do_not_act_on_the_run_are_disabled(page: Playground) -> None:
     """The gains are the PID's (and need a loop), the reference gap is the EDM loop's, the
     servo target the servo's; the plant's sliders act everywhere."""
-    def disabled() -> set[str]:
-        return {path for path, widget in page.sliders.items() if widget.disabled}
+    def disabled() -> set[str]:  # among the sliders on show: a kind's own ones show for that kind only
+        return {path for path, widget in page.sliders.items() if widget.visible and widget.disabled}
 
     gains = {"controller.kp_v_per_m", "controller.ki_v_per_m_s", "controller.kd_v_s_per_m"}
     assert disabled() == {"experiment.servo_target_position_m"}  # the EDM loop with the PID
@@ -349,3 +350,49 @@ def test_the_host_check_answers_403_before_any_handler_runs() -> None:
     assert answers == [(200, "page"), (403, f"Forbidden: Host 'evil.example:{port}' is neither this machine's "
                                           "loopback nor '127.0.0.1'.\n")]
     assert served == [f"127.0.0.1:{port}"]
+
+
+def test_each_controller_kind_gets_sliders_for_its_own_parameters(page: Playground, preset: SystemParams) -> None:
+    """Generated from the kind's parameter block: every number but the sample period, at the
+    kind's default, shown and acting for that kind only; a moved one reaches the run."""
+    from edmsim.app import KIND_SLIDERS, kind_block
+
+    kinds = {s.kind for s in KIND_SLIDERS}
+    assert kinds == {"fuzzy", "sliding_mode", "self_tuning"}
+    for kind in kinds:
+        block = kind_block(preset, kind).controller
+        fields = {f.name for f in dataclasses.fields(block) if f.name not in ("kind", "sample_period_s")
+                  and isinstance(getattr(block, f.name), float)}
+        assert {s.path.removeprefix("controller.") for s in KIND_SLIDERS if s.kind == kind} == fields
+        for s in (s for s in KIND_SLIDERS if s.kind == kind):
+            assert page.initial[s.key] == pytest.approx(getattr(block, s.path.removeprefix("controller.")) * s.scale)
+            assert s.low <= page.initial[s.key] <= s.high
+    gain = "sliding_mode:controller.switching_gain_v"
+    assert not page.sliders[gain].visible
+    page.kind.value = "sliding_mode"
+    try:
+        assert page.sliders[gain].visible and not page.sliders[gain].disabled
+        assert not page.sliders["fuzzy:controller.output_scale_v"].visible
+        page.sliders[gain].value = 12.0
+        assert page.params.controller.switching_gain_v == 12.0 and not page.message.visible
+        assert build_params(preset, "fuzzy", {gain: 12.0}) == kind_block(preset, "fuzzy")  # not the fuzzy's
+    finally:
+        page.sliders[gain].value = page.initial[gain]
+        page.kind.value = "pid"
+    assert not page.sliders[gain].visible
+
+
+def test_the_metrics_table_leads_with_the_overshoot_past_the_reference_and_says_drifting(page: Playground) -> None:
+    table = page.table.object.set_index("metric")
+    labels = list(table.index)
+    assert labels.index("overshoot past reference") == labels.index("stepinfo overshoot") - 1
+    assert table.loc["drifting"].to_dict() == {"linear": "no", "nonlinear": "yes"}  # the preset's EDM run (report.md)
+
+
+@pytest.mark.robustness
+def test_a_kinds_own_slider_refuses_a_bad_value_in_one_sentence(preset: SystemParams) -> None:
+    key = "sliding_mode:controller.switching_gain_v"
+    with pytest.raises(ParameterError, match=r"^switching gain = None is not allowed: type a finite number in V\.$"):
+        build_params(preset, "sliding_mode", {key: None})
+    with pytest.raises(ParameterError, match=r"^controller\.switching_gain_v = -1\.0? is not allowed"):
+        build_params(preset, "sliding_mode", {key: -1.0})

@@ -224,7 +224,7 @@ def test_report_names_the_runs_beyond_the_supply_and_hides_ratios_of_near_zero_a
         assert by_model["linear"]["motor_voltage_v"].abs().max() > 24.0
         assert by_model["nonlinear"]["motor_voltage_v"].abs().max() <= 24.0
     edm = report.split("(Fig. 12)\n", 1)[1].split("## Findings", 1)[0]
-    overshoot = next(line for line in edm.splitlines() if line.startswith("| overshoot "))
+    overshoot = next(line for line in edm.splitlines() if line.startswith("| stepinfo overshoot "))
     assert overshoot.rstrip().endswith("| — |")
     assert "| drifting |  | no | yes |" in edm  # the nonlinear electrode sticks while the gap erodes
     assert "dead band acts on its input and its rail limits the terminal voltage" in report

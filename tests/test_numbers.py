@@ -1,4 +1,4 @@
-"""The measured numbers of the README and the docs are written by ``scripts/write_numbers.py``:
+"""The measured numbers of the docs are written by ``scripts/write_numbers.py``:
 every marked block belongs to the script, and each block's renderer, fed the outputs of tiny
 real runs of the same commands, writes a table of the shape the document has (so the script
 and the documents cannot drift apart in shape)."""

@@ -75,6 +75,11 @@ def test_cli_pulse_writes_four_figures_and_intervals(tmp_path: Path, short_confi
     assert [run["seed"] for run in doc["runs"]] == [0, 1, 2]
     interval = doc["confidence_95"]["mrr_mm3_per_min"]
     assert interval["ci_low"] < interval["mean"] < interval["ci_high"]
+    # the printout is the Monte Carlo summary over every seed, not seed 0 alone
+    assert "Over 3 seeds (0 to 2): mean [95 % Student-t interval]" in result.output and "seed 0:" not in result.output
+    mrr = next(line for line in result.output.splitlines() if line.strip().startswith("MRR"))
+    assert mrr.split()[1:] == [f"{interval['mean']:.3g}", "mm³/min", f"[{interval['ci_low']:.3g},",
+                               f"{interval['ci_high']:.3g}]"]
 
 
 def test_cli_simulate_records_the_seed_and_pulse_metrics(tmp_path: Path, short_config: Path) -> None:

@@ -99,14 +99,15 @@ def _pid_episode(env: EDMGapEnv, seed: int) -> tuple[float, dict, bool, int]:
             return total, info, terminated, steps
 
 
-def test_a_pid_agent_machines_to_the_target_depth_and_earns_the_depth_in_um() -> None:
-    """No short circuit on the way, so the return is the machined depth in µm: the target,
-    overshot by at most the last step's removal."""
+def test_a_pid_agent_machines_to_the_target_depth_and_earns_the_depth_in_reward_scales() -> None:
+    """No short circuit on the way, so the return is the machined depth over the reward's
+    scale: the target, overshot by at most the last step's removal."""
     env = EDMGapEnv(target_depth_m=0.5e-6, time_limit_s=1.0)
     total, info, terminated, _ = _pid_episode(env, seed=0)
     assert terminated and not info["short_circuit"]
-    assert total == pytest.approx(info["depth_m"] * 1e6, rel=1e-9)
-    assert 0.5 <= total <= 0.5 * 1.01
+    assert total == pytest.approx(info["depth_m"] / env.reward_scale_m, rel=1e-9)
+    target = 0.5e-6 / env.reward_scale_m
+    assert target <= total <= target * 1.01
     assert _pid_episode(env, seed=5)[0] == total  # no randomisation: the seed changes nothing
 
 
@@ -155,3 +156,30 @@ def test_the_environment_is_registered_with_gymnasium() -> None:
     check_env(env.unwrapped, skip_render_check=True)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
+
+
+def test_steady_machining_and_a_short_circuit_both_earn_rewards_of_order_one() -> None:
+    """The reward's scale is eq. (5)'s removal per control period at the reference gap, so a
+    PID holding the gap near it earns about 1 per step, and a step that ends on the
+    workpiece costs the penalty (exactly, once nothing is removed in the short): the two
+    are of the same order, not 3e-4 against 1."""
+    env = EDMGapEnv(target_depth_m=1.0, time_limit_s=0.3)
+    params = env.base.with_values({"controller.sample_period_s": env.stepper.control_period_s})
+    pid, obs = _SampledPID(params), env.reset(seed=0)[0]
+    vref, kc = reference_voltage_v(params), params.process.control_gain_m_per_v
+    rewards = []
+    for _ in range(round(0.3 / env.stepper.control_period_s)):
+        action = np.array([pid(kc * (float(obs[0]) - vref)) / env.voltage_limit_v], dtype=np.float32)
+        obs, reward, *_ = env.step(action)
+        rewards.append(reward)
+    steady = float(np.mean(rewards[-len(rewards) // 4:]))  # the last quarter, at the reference gap
+    assert 0.5 < steady < 2.0
+    env.reset(seed=0)
+    shorted = []
+    for _ in range(400):  # full feed for 80 ms: onto the workpiece, and held there
+        _, reward, _, _, info = env.step(np.array([1.0], dtype=np.float32))
+        if info["short_circuit"]:
+            shorted.append(reward)
+    # the step that makes contact still machined until then; each one held on the workpiece removes nothing
+    assert len(shorted) > 1 and -1.0 < shorted[0] < 0.0
+    assert all(r == -env.short_circuit_penalty == -1.0 for r in shorted[1:])

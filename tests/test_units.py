@@ -38,7 +38,8 @@ def test_signal_names_read_their_unit_suffix(name: str, expected: tuple[float, s
     [
         ("settling_time_s", (1e3, "ms", "settling time")),
         ("time_to_reference_s", (1e3, "ms", "time to reference")),
-        ("overshoot_pct", (1.0, "%", "overshoot")),
+        ("overshoot_pct", (1.0, "%", "stepinfo overshoot")),  # relative to the travel, not the reference
+        ("overshoot_past_reference_pct", (1.0, "%", "overshoot past reference")),
         ("steady_state_error_m", (1e6, "µm", "steady state error")),
         ("peak_velocity_m_s", (1e3, "mm/s", "peak velocity")),
         ("peak_velocity_rad_s", (1.0, "rad/s", "peak velocity")),

@@ -1,5 +1,6 @@
 """``edmsim app``: a browser playground. Sliders (each with a number box) for the main
-parameters, a choice of experiment, models and controller kind, live linear-against-
+parameters and for the chosen controller kind's own ones, a choice of experiment, models
+and controller kind, live linear-against-
 nonlinear plots in display units, the metrics table, and a download of the current
 parameters as a TOML file that ``edmsim simulate --config`` accepts.
 
@@ -29,6 +30,7 @@ the browser in one batched message.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import ipaddress
 import math
@@ -38,9 +40,11 @@ from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
+from .components.controllers import CONTROLLERS
 from .components.gap_sensor import reference_gap_m
 from .config import to_toml
 from .experiments import EXPERIMENTS, Model, simulate
+from .parameter_info import parameter_info
 from .params import ParameterError, SystemParams
 from .presets import get_preset
 from .report import format_metric
@@ -48,12 +52,12 @@ from .result import SimulationError, SimulationResult
 from .units import display
 
 __all__ = [
-    "PLOT_ROWS", "REDRAW_PAUSE_MS", "SLIDERS", "Playground", "Slider", "acts_on", "allowed_host", "build_params",
-    "is_loopback", "metrics_rows", "page_params", "serve", "slider_value", "warm",
+    "KIND_SLIDERS", "PLOT_ROWS", "REDRAW_PAUSE_MS", "SLIDERS", "Playground", "Slider", "acts_on", "allowed_host",
+    "build_params", "is_loopback", "kind_block", "metrics_rows", "page_params", "serve", "slider_value", "warm",
 ]
 
 MODELS: tuple[Model, ...] = ("linear", "nonlinear")
-CONTROLLER_KINDS = ("pid", "compensated_pid", "fuzzy", "sliding_mode")
+CONTROLLER_KINDS = tuple(CONTROLLERS)
 _PID_KINDS = ("pid", "compensated_pid")
 
 
@@ -70,6 +74,13 @@ class Slider:
     low: float
     high: float
     step: float
+    kind: str | None = None
+    """A controller kind whose own parameter this is: the slider acts, and shows, for that kind only."""
+
+    @property
+    def key(self) -> str:
+        """The slider's name on the page: its path, or ``"kind:path"`` for a kind's own parameter."""
+        return self.path if self.kind is None else f"{self.kind}:{self.path}"
 
 
 def _slider(path: str, label: str, low_si: float, high_si: float, step_si: float, unit_of: str | None = None) -> Slider:
@@ -94,6 +105,38 @@ SLIDERS = (
     _slider("experiment.servo_target_position_m", "servo target", 0.0, 270e-6, 1e-6),
 )
 """The playground's sliders, in page order (ranges in display units)."""
+
+
+def kind_block(base: SystemParams, kind: str) -> SystemParams:
+    """``base`` with controller ``kind`` (that kind's default block unless ``base`` has it)."""
+    return base if base.controller.kind == kind else base.with_values({"controller.kind": kind})
+
+
+def _kind_sliders(kind: str) -> tuple[Slider, ...]:
+    """One slider per number of controller ``kind``'s own block (``sample_period_s`` aside: a
+    sampled or a continuous law is chosen in a file), over the field's typical range from
+    :mod:`edmsim.parameter_info` (widened to hold the kind's default), in display units."""
+    block = kind_block(get_preset("lee2016"), kind).controller
+    sliders = []
+    for field in dataclasses.fields(block):
+        value = getattr(block, field.name)
+        if field.name == "sample_period_s" or isinstance(value, bool) or not isinstance(value, float):
+            continue
+        path = f"controller.{field.name}"
+        typical = parameter_info(path).typical
+        low, high = typical if typical is not None else (0.0, 4.0 * value)
+        low, high = min(low, value), max(high, value)
+        step = float(f"{(high - low) / 200:.1g}")
+        label = display(path).label.removeprefix("controller: ")
+        slider = _slider(path, label, low, high, step)
+        sliders.append(dataclasses.replace(slider, kind=kind))
+    return tuple(sliders)
+
+
+KIND_SLIDERS = tuple(s for kind in CONTROLLER_KINDS if kind not in _PID_KINDS for s in _kind_sliders(kind))
+"""The sliders of each non-PID controller kind's own parameters (fuzzy scales, the sliding
+surface, the self-tuning regulator's design), generated from its parameter block; the page
+shows those of the chosen kind."""
 
 
 def _with_reference_gap(params: SystemParams, gap_m: float) -> SystemParams:
@@ -123,22 +166,26 @@ def slider_value(params: SystemParams, slider: Slider) -> float:
 
 def build_params(base: SystemParams, kind: str, changed: dict[str, float | None]) -> SystemParams:
     """``base`` with controller ``kind`` and the ``changed`` slider values (display units, by
-    path; a slider left where it started keeps ``base``'s exact value). The gains apply to
-    the PID kinds only; the others keep their own defaults. Raises :class:`ParameterError`
-    with the parameter's one-sentence rule for a refused value."""
-    params = base if base.controller.kind == kind else base.with_values({"controller.kind": kind})
-    by_path = {s.path: s for s in SLIDERS}
+    slider key; a slider left where it started keeps ``base``'s exact value). The gains apply
+    to the PID kinds only, a kind's own sliders to that kind only; other values of the
+    controller keep the kind's defaults. Raises :class:`ParameterError` with the
+    parameter's one-sentence rule for a refused value."""
+    params = kind_block(base, kind)
+    by_key = {s.key: s for s in (*SLIDERS, *KIND_SLIDERS)}
     changes: dict[str, Any] = {}
-    for path, value in changed.items():
-        slider = by_path[path]
+    for key, value in changed.items():
+        slider = by_key[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ParameterError(f"{slider.label} = {value!r} is not allowed: type a finite number in {slider.unit}.")
-        if path != REFERENCE_GAP and not (path.startswith("controller.") and kind not in _PID_KINDS):
-            changes[path] = value / slider.scale
+        if slider.kind is not None:
+            if slider.kind == kind:
+                changes[slider.path] = value / slider.scale
+        elif key != REFERENCE_GAP and not (key.startswith("controller.") and kind not in _PID_KINDS):
+            changes[key] = value / slider.scale
     params = params.with_values(changes)
     gap = changed.get(REFERENCE_GAP)
     if gap is not None:
-        params = _with_reference_gap(params, gap / by_path[REFERENCE_GAP].scale)
+        params = _with_reference_gap(params, gap / by_key[REFERENCE_GAP].scale)
     return params
 
 
@@ -158,9 +205,13 @@ def page_params(params: SystemParams, experiment: str) -> SystemParams:
 
 
 def acts_on(path: str, experiment: str, kind: str) -> bool:
-    """Whether the slider of ``path`` changes a run of ``experiment`` with controller ``kind``:
-    the gains are the PID kinds' and need a closed loop, the reference gap is the EDM loop's,
+    """Whether the slider named ``path`` (a :attr:`Slider.key`) changes a run of
+    ``experiment`` with controller ``kind``: the gains are the PID kinds' and a kind's own
+    sliders that kind's, and both need a closed loop; the reference gap is the EDM loop's,
     the servo target the servo's."""
+    owner, _, path = path.rpartition(":")
+    if owner:
+        return kind == owner and EXPERIMENTS[experiment].closed_loop
     if path.startswith("controller."):
         return kind in _PID_KINDS and EXPERIMENTS[experiment].closed_loop
     if path == REFERENCE_GAP:
@@ -171,8 +222,8 @@ def acts_on(path: str, experiment: str, kind: str) -> bool:
 
 
 _TABLE_METRICS = (
-    "rise_time_s", "settling_time_s", "overshoot_pct", "steady_state_error_{u}", "iae_{u}_s", "short_circuit_time_s",
-    "tail_peak_to_peak_{u}", "limit_cycle",
+    "rise_time_s", "settling_time_s", "overshoot_past_reference_pct", "overshoot_pct", "steady_state_error_{u}",
+    "iae_{u}_s", "short_circuit_time_s", "tail_peak_to_peak_{u}", "drifting", "limit_cycle",
 )
 
 
@@ -185,7 +236,7 @@ def metrics_rows(results: dict[str, SimulationResult]) -> list[dict[str, str]]:
         name = template.format(u=unit)
         row = {"metric": display(name).label}
         for model, result in results.items():
-            value = result.metrics[name]
+            value = result.reported_metrics[name]
             row[model] = ("yes" if value else "no") if isinstance(value, bool) else format_metric(name, value)
         rows.append(row)
     return rows
@@ -231,15 +282,17 @@ class Playground:
         from bokeh.plotting import figure
 
         self.base = base or get_preset("lee2016")
-        self.initial = {s.path: slider_value(self.base, s) for s in SLIDERS}
+        self.initial = {s.key: slider_value(kind_block(self.base, s.kind) if s.kind else self.base, s)
+                        for s in (*SLIDERS, *KIND_SLIDERS)}
         self.sliders = {
-            s.path: pn.widgets.EditableFloatSlider(
-                label=f"{s.label} ({s.unit})", start=s.low, end=s.high, step=s.step,
-                value=self.initial[s.path], css_classes=[f"slider-{s.path.replace('.', '-')}"],
-                sizing_mode="stretch_width",
+            s.key: pn.widgets.EditableFloatSlider(
+                label=f"{s.label} ({s.unit})" if s.unit else s.label, start=s.low, end=s.high, step=s.step,
+                value=self.initial[s.key], css_classes=[f"slider-{s.key.replace('.', '-').replace(':', '-')}"],
+                sizing_mode="stretch_width", visible=s.kind in (None, self.base.controller.kind),
             )
-            for s in SLIDERS
+            for s in (*SLIDERS, *KIND_SLIDERS)
         }
+        self._kind_of = {s.key: s.kind for s in (*SLIDERS, *KIND_SLIDERS)}
         self.experiment = pn.widgets.Select(label="experiment", options=list(EXPERIMENTS), value="edm",
                                             css_classes=["choice-experiment"])
         self.models = pn.widgets.CheckButtonGroup(label="models", options=list(MODELS), value=list(MODELS),
@@ -281,8 +334,8 @@ class Playground:
         self.update()
 
     def changed(self) -> dict[str, float | None]:
-        """The values of the sliders moved from where they started (display units, by path)."""
-        return {path: w.value for path, w in self.sliders.items() if w.value != self.initial[path]}
+        """The values of the sliders moved from where they started (display units, by slider key)."""
+        return {key: w.value for key, w in self.sliders.items() if w.value != self.initial[key]}
 
     def update(self, *_: Any) -> None:
         """Rebuild the parameters from the widgets, re-simulate each chosen model and redraw;
@@ -336,8 +389,9 @@ class Playground:
             with pn.io.hold():  # one message to the browser for the curves, the table and the widgets
                 self.params = params
                 self._redraw(results)
-                for path, widget in self.sliders.items():
-                    widget.disabled = not acts_on(path, experiment, kind)
+                for key, widget in self.sliders.items():
+                    widget.visible = self._kind_of[key] in (None, kind)  # the chosen kind's own sliders
+                    widget.disabled = not acts_on(key, experiment, kind)
                 self.message.visible = False
                 self.message.object = ""
                 self.last_update_s = time.perf_counter() - start

@@ -162,8 +162,8 @@ def _write_text(path: Path, text: str) -> None:
 def _summary(result: SimulationResult) -> str:
     """Metrics of one run, one per line, in display units."""
     lines = [f"{result.experiment.name}, {result.model} model ({result.experiment.title(result.params)}):"]
-    for name, value in result.metrics.items():
-        lines.append(f"  {display(name).label:<22} {format_metric(name, value)}")
+    for name, value in result.reported_metrics.items():
+        lines.append(f"  {display(name).label:<26} {format_metric(name, value)}")
     return "\n".join(lines)
 
 
@@ -303,7 +303,7 @@ def simulate(
     metrics_path = out / "metrics.json"
     doc = _read_metrics(metrics_path)
     by_model = doc.get(experiment)
-    metrics: dict[str, Any] = dict(result.metrics)
+    metrics: dict[str, Any] = dict(result.reported_metrics)
     if result.params.process.model == "pulse" and experiment == "edm":
         from .pulse_analysis import run_metrics
 
@@ -337,7 +337,7 @@ def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
     for fig in _FIGURES:
         save_figure(_plot_figure(fig, results[fig.experiment], system), out / fig.filename)
         captions[_figure_title(fig, system)] = fig.filename
-    write_json(out / "metrics.json", {e: {m: r.metrics for m, r in by.items()} for e, by in results.items()})
+    write_json(out / "metrics.json", {e: {m: r.reported_metrics for m, r in by.items()} for e, by in results.items()})
     _write_text(out / "report.md", build_report(results, source, captions))
     write_provenance(out, system)
     for finding in findings(results):
@@ -590,11 +590,26 @@ def pulse(config: Path | None, preset: str | None, seeds: int, zoom_ms: float, o
             for name in per_seed[0] if name != "seed" and all(math.isfinite(m[name]) for m in per_seed)
         }
     write_json(out / "metrics.json", doc)
-    m = per_seed[0]
-    click.echo(f"seed 0: MRR {m['mrr_mm3_per_min']:.3g} mm³/min, normal {100 * m['normal_ratio']:.1f} %, arcs "
-               f"{100 * m['arc_ratio']:.1f} %, shorts {100 * m['short_ratio']:.1f} %, mean ignition delay "
-               f"{m['ignition_delay_mean_s'] * 1e6:.3g} µs")
+    click.echo(_pulse_summary(per_seed[0], doc.get("confidence_95"), seeds))
     click.echo(f"Wrote {out / 'metrics.json'} and {', '.join(f.name for f in figures)} to {out}.")
+
+
+_PULSE_SHOWN = (("mrr_mm3_per_min", "MRR", 1.0, "mm³/min"), ("normal_ratio", "normal", 100.0, "%"),
+                ("arc_ratio", "arcs", 100.0, "%"), ("short_ratio", "shorts", 100.0, "%"),
+                ("ignition_delay_mean_s", "mean ignition delay", 1e6, "µs"))
+"""The pulse metrics ``edmsim pulse`` prints: key, label, scale from the stored value, unit."""
+
+
+def _pulse_summary(first: dict[str, Any], intervals: dict[str, dict[str, float]] | None, seeds: int) -> str:
+    """The printed summary: seed 0's values for one seed; for several, each value's mean over
+    the seeds with its 95 % Student-t interval (a metric that was not finite in every run is
+    left out, as in ``metrics.json``)."""
+    if intervals is None:
+        return "seed 0: " + ", ".join(f"{label} {scale * first[key]:.3g} {unit}"
+                                      for key, label, scale, unit in _PULSE_SHOWN)
+    shown = [f"  {label:<20} {scale * ci['mean']:.3g} {unit}  [{scale * ci['ci_low']:.3g}, {scale * ci['ci_high']:.3g}]"
+             for key, label, scale, unit in _PULSE_SHOWN if (ci := intervals.get(key)) is not None]
+    return "\n".join([f"Over {seeds} seeds (0 to {seeds - 1}): mean [95 % Student-t interval]", *shown])
 
 
 def _ratio_window(result: SimulationResult) -> float:

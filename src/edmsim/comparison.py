@@ -7,12 +7,16 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from .experiments import Model, simulate
 from .params import ParameterError, SystemParams
 from .result import SimulationResult
+from .units import display
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
+    from matplotlib.figure import Figure
 
 __all__ = ["Comparison", "compare"]
 
@@ -25,19 +29,43 @@ class Comparison:
 
     @property
     def metrics(self) -> pd.DataFrame:
-        """Every run's metrics, one row per label (units in the column names)."""
+        """Every run's metrics (:attr:`SimulationResult.reported_metrics`), one row per label,
+        SI with the unit in the column names (``steady_state_error_m``); to read them, see
+        :attr:`display_metrics`."""
         import pandas as pd
 
-        return pd.DataFrame({label: r.metrics for label, r in self.results.items()}).T
+        return pd.DataFrame({label: r.reported_metrics for label, r in self.results.items()}).T
 
-    def plot(self, *signals: str, window_ms: tuple[float, float] | None = None) -> Any:
+    @property
+    def display_metrics(self) -> pd.DataFrame:
+        """:attr:`metrics` in display units, as the report shows them: one column per metric,
+        named ``"label (unit)"`` (``"steady state error (µm)"``, ``"settling time (ms)"``),
+        each in its metric's one display unit; flags stay ``True``/``False``, a time never
+        reached is NaN."""
+        import pandas as pd
+
+        si = self.metrics
+        shown: dict[str, pd.Series[Any]] = {}
+        for name in si.columns:
+            column = si[name]
+            if all(isinstance(v, (bool, np.bool_)) for v in column):
+                shown[display(name).label] = column.astype(bool)
+            else:
+                d = display(name)
+                shown[d.axis_label] = pd.to_numeric(column, errors="coerce").astype(float) * d.scale
+        return pd.DataFrame(shown, index=si.index)
+
+    def plot(self, *signals: str, window_ms: tuple[float, float] | None = None) -> Figure:
         """The runs overlaid: the tracked signal by default, or any ``signals`` on stacked
-        axes (see :meth:`SimulationResult.plot`); returns the list of axes."""
+        axes (see :meth:`SimulationResult.plot`); returns the figure."""
         from .plotting import plot_signals
 
         runs = list(self.results.values())
         names = signals or (runs[0].experiment.tracked,)
-        return plot_signals(runs, names, labels=list(self.results), window_ms=window_ms)
+        axes = plot_signals(runs, names, labels=list(self.results), window_ms=window_ms)
+        figure = axes[0].get_figure(root=True)
+        assert figure is not None  # axes made by plt.subplots have their figure
+        return figure
 
 
 def compare(

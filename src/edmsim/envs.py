@@ -5,8 +5,15 @@ nonlinear EDM servo every control period, to machine down to a target depth.
   position (m), electrode velocity (m/s). Values beyond a bound are clipped to it.
 * Action: the feed command, ``[-1, 1]`` times the amplifier limit (V); positive feeds down.
   Beyond ``[-1, 1]`` it is clipped; a non-finite action is refused (one sentence).
-* Reward per step: the depth machined in it, in µm, minus ``short_circuit_penalty`` times
-  the fraction of the step spent on the workpiece (a short circuit removes nothing).
+* Reward per step: the depth machined in it over ``reward_scale_m``, minus
+  ``short_circuit_penalty`` if the step ends on the workpiece (a short circuit removes
+  nothing). ``reward_scale_m`` is the depth that steady machining at the reference gap
+  removes in one control period (eq. (5) over the electrode area, times the period: 0.33 nm
+  for the ``lee2016`` preset at 0.2 ms), so a step of steady machining earns about 1 and
+  a shorted step costs ``short_circuit_penalty`` (default 1) of them: both are O(1). In
+  raw depth the two differ by four orders of magnitude (about 3e-4 µm against 1), which
+  would leave an agent nothing to learn but to avoid shorts. ``info["depth_m"]`` keeps the
+  depth in metres.
 * Terminates when the workpiece surface reaches ``target_depth_m`` below its start;
   truncates after ``time_limit_s``.
 * ``randomize``: relative uniform scatter of plant parameters drawn per episode from the
@@ -28,6 +35,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import VectorEnv
 
+from .analysis.linearize import OperatingPoint
 from .components.servo_drive import input_range_v
 from .params import ParameterError, SystemParams
 from .presets import lee2016
@@ -124,10 +132,13 @@ class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
         penalty = short_circuit_penalty
         if not (_is_number(penalty) and np.isfinite(penalty) and penalty >= 0):
             raise ParameterError(f"short_circuit_penalty = {penalty!r} is not allowed: it must be a finite number >= 0 "
-                                 "(µm of reward per short-circuited step).")
+                                 "(steps of steady machining per short-circuited step).")
         self.target_depth_m, self.time_limit_s = float(target_depth_m), float(time_limit_s)
         self.short_circuit_penalty = float(short_circuit_penalty)
         self.stepper = Stepper(self.base, "edm", control_period_s=control_period_s)
+        self.reward_scale_m = OperatingPoint.of(self.base).recession_speed_m_s * self.stepper.control_period_s
+        """The depth steady machining at the reference gap removes in one control period (m):
+        the reward's unit (see the module docstring)."""
         names = self.stepper.system.signal_names
         self._obs_index = [names.index(n) for n in _OBSERVED]
         self._w_index, self._stop_index = names.index("workpiece_position_m"), names.index("stop_mode")
@@ -153,9 +164,9 @@ class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
         w_before = float(self.stepper.row[self._w_index])
         self.stepper.advance(u)
         row = self.stepper.row
-        removed_um = (w_before - float(row[self._w_index])) * 1e6
+        removed_m = w_before - float(row[self._w_index])
         shorted = float(row[self._stop_index] == 2)  # on the workpiece at the end of the period
-        reward = removed_um - self.short_circuit_penalty * shorted
+        reward = removed_m / self.reward_scale_m - self.short_circuit_penalty * shorted
         depth = self._w0 - float(row[self._w_index])
         terminated = depth >= self.target_depth_m
         truncated = not terminated and self.stepper.time_s >= self.time_limit_s * (1 - 1e-12)
@@ -265,7 +276,8 @@ class EDMGapVectorEnv(VectorEnv):
             self._time[sel], self._steps[sel] = t_end, self._steps[sel] + 1
         w = self._out[:, 0, self.env._w_index]
         shorted = (self._out[:, 0, self.env._stop_index] == 2).astype(float)
-        rewards = np.where(running, (w_before - w) * 1e6 - self.env.short_circuit_penalty * shorted, 0.0)
+        rewards = np.where(running, (w_before - w) / self.env.reward_scale_m - self.env.short_circuit_penalty * shorted,
+                           0.0)
         terminated = running & ((self._w0 - w) >= self.env.target_depth_m)
         truncated = running & ~terminated & (self._time >= self.env.time_limit_s * (1 - 1e-12))
         self._done = terminated | truncated

@@ -19,6 +19,7 @@ from .units import display
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
     from .result import SimulationResult
 
@@ -146,8 +147,8 @@ def note_beyond_supply(ax: Axes, results: Sequence[SimulationResult], labels: Se
                 color="tab:purple", bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
 
 
-def save_figure(ax: Axes, path: str | Path, dpi: int = 150) -> Path:
-    """Save the figure of ``ax`` as PNG, atomically, and close it."""
+def save_figure(ax: Axes | Figure, path: str | Path, dpi: int = 150) -> Path:
+    """Save ``ax``'s figure (or the figure ``ax``) as PNG, atomically, and close it."""
     plt = _pyplot()
     path = Path(path)
     fig = ax.get_figure(root=True)

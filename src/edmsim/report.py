@@ -77,11 +77,14 @@ def format_metric(name: str, value: Metric) -> str:
 
 def resolution(result: SimulationResult, name: str) -> float:
     """The amount below which metric ``name`` of ``result`` counts as none: the settling band
-    for amounts of the tracked signal, the band over the travel for the overshoot, the band
+    for amounts of the tracked signal, the band over the travel for stepinfo's overshoot (the
+    band itself, 2 % of the scale, for the overshoot past the reference), the band
     over the run's length for the end slope, the output interval for times; else 0."""
     spec = result.experiment
     band = SETTLING_BAND * spec.scale(result.params)
     unit = spec.tracked_unit
+    if name == "overshoot_past_reference_pct":
+        return 100.0 * SETTLING_BAND
     if name == "overshoot_pct":
         travel = abs(float(result[spec.tracked][-1]) - spec.initial(result.params))
         return 100.0 * band / travel if travel else math.inf
@@ -116,10 +119,35 @@ class Finding:
     claim: str
     verdict: str  # "reproduced", "partly", "not reproduced" or "not judged" (a run did not move)
     evidence: str
+    why: str = ""  # where the calibration search explains a finding that does not hold
+
+
+CALIBRATION = "docs/findings_calibration.md"
+"""The page of the calibration search (``edmsim fit examples/fit_lee2016_findings.toml``),
+which explains why some findings do not hold."""
+
+WHY_F2 = (
+    "the open loop stays a first-order system: friction and the dead band lower its final speed, not its time "
+    "constant, so with less travel to its final value the nonlinear run enters the fixed 2 % band earlier "
+    "(t_nonlinear / t_linear = 1 + ln(ω_final / ω_ideal) / ln 50 < 1); no parameter set within the calibration "
+    f"search's cited ranges made it hold ({CALIBRATION}, \"Why F2 cannot hold\")."
+)
+WHY_F6 = (
+    "both models approach the workpiece with the same saturated error, so the amplifier's rail slows the "
+    "nonlinear run only when Kp times that error exceeds the supply; the paper's ratio needs a linear model that "
+    "commands many times its supply, and it never held within the calibration search's ranges "
+    f"({CALIBRATION}, \"Why F6 cannot hold within the ranges\")."
+)
+WHY_F7 = (
+    "it depends on the gains, not on the model: the calibration search found sets where it holds, and the "
+    "ratio of the two overshoots rises with Kd (strong derivative damping removes the linear run's small "
+    f"overshoot) ({CALIBRATION}, \"Feasibility\" and \"Sensitivity\")."
+)
 
 
 def _pair(results: Results, experiment: str, metric: str) -> tuple[Metric, Metric]:
-    return results[experiment]["linear"].metrics.get(metric), results[experiment]["nonlinear"].metrics.get(metric)
+    linear, nonlinear = (results[experiment][m].reported_metrics for m in MODELS)
+    return linear.get(metric), nonlinear.get(metric)
 
 
 def _compare(results: Results, experiment: str, metric: str) -> tuple[float | None, str]:
@@ -173,7 +201,8 @@ def _open_loop(results: Results) -> list[Finding]:
         note = f" (equal within {100 * SAME_TOLERANCE:g} %)"
     else:
         note = "" if little else f" (more than {A_LITTLE_LATER:g}x is not \"a little\")"
-    settle = Finding("Open loop (Fig. 9): the nonlinear motor settles a little later.", verdict, f"2 % {text}{note}.")
+    settle = Finding("Open loop (Fig. 9): the nonlinear motor settles a little later.", verdict, f"2 % {text}{note}.",
+                     WHY_F2)
     return [peak, settle]
 
 
@@ -219,17 +248,23 @@ def _edm(results: Results) -> list[Finding]:
         f"the paper's own measure, the {significant(FIG12_LEVEL_M * 1e6)} µm level: {checks[0][2]}; {checks[1][2]}; "
         f"2 % {checks[2][2]}; the paper's ratio is about {EDM_SLOWDOWN:g} "
         f"(\"10 µs\" vs \"about 90 µs\"), counted as reproduced from {EDM_SLOWDOWN / 2:g} to {EDM_SLOWDOWN * 2:g}.",
+        WHY_F6,
     )
+    _, past_text = _compare(results, "edm", "overshoot_past_reference_pct")
     _, text = _compare(results, "edm", "overshoot_pct")
     lin_os, nl_os = _pair(results, "edm", "overshoot_pct")
     lower = lin_os is not None and nl_os is not None and nl_os < lin_os * (1.0 - SAME_TOLERANCE)
     past = {m: results["edm"][m].metrics["past_reference_m"] for m in MODELS}
+    nonlinear = results["edm"]["nonlinear"]
+    gap = format_metric("past_reference_m", nonlinear.experiment.scale(nonlinear.params))
     overshoot = Finding(
         "EDM (Fig. 12): the nonlinear run has a lower overshoot.",
         "reproduced" if lower else "not reproduced",
-        f"{text} (relative to the final gap); beyond the reference gap the gap goes "
-        f"{format_metric('past_reference_m', past['linear'])} (linear) and "
-        f"{format_metric('past_reference_m', past['nonlinear'])} (nonlinear).",
+        f"beyond the {gap} reference gap the gap goes {format_metric('past_reference_m', past['linear'])} "
+        f"(linear) and {format_metric('past_reference_m', past['nonlinear'])} (nonlinear): {past_text} "
+        f"(of the reference gap); judged, as the calibration search judges F7, on the {text} "
+        "(relative to the travel to the final gap).",
+        WHY_F7,
     )
     lin_err, _, lin_text = _steady_state(results, "edm", "linear")
     nl_err, _, nl_text = _steady_state(results, "edm", "nonlinear")
@@ -306,7 +341,7 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 
 
 def _metrics_table(results: Results, experiment: str) -> list[str]:
-    lin, nl = results[experiment]["linear"].metrics, results[experiment]["nonlinear"].metrics
+    lin, nl = results[experiment]["linear"].reported_metrics, results[experiment]["nonlinear"].reported_metrics
     rows = []
     for name in lin:
         _, unit, label = display(name)
@@ -346,9 +381,12 @@ the nonlinear one after "about 90 µs". That is physically impossible: 262.5 µm
 reproduces the shapes and the linear/nonlinear ratios on a realistic time axis in ms; its \
 absolute times are not comparable with the paper's.
 
-**Metrics.** As MATLAB's `stepinfo`: rise time 10-90 %, 2 % settling time and overshoot are \
-relative to the travel from the start to the *final* value. The settling band is 2 % of each \
-experiment's own scale (the ideal speed, the commanded move, the reference gap), so on the \
+**Metrics.** The overshoot past the reference is how far the signal went beyond the reference \
+(`past reference`) in % of the experiment's own scale (the ideal speed, the commanded move, the \
+reference gap): in the EDM run, the overshoot past the reference gap, as the paper means it. \
+As MATLAB's `stepinfo`: rise time 10-90 %, 2 % settling time and the *stepinfo overshoot* are \
+relative to the travel from the start to the *final* value, which in the EDM run is about twelve \
+times the reference gap. The settling band is 2 % of the experiment's scale, so on the \
 21 µm gap it is 0.42 µm, not 2 % of the 259 µm travel. The steady-state error is the final \
 value minus the reference at the end of the run, so a slow tail that has not decayed by then \
 counts as error; `drifting` says when the run is still moving at its end (`end slope`). Time to \
@@ -370,8 +408,8 @@ def _plant_choices(results: Results) -> str:
     return (
         "**Plant choices.** The amplifier's dead band acts on its input and its rail limits the terminal voltage "
         "(the motor can get the whole supply; the controllers limit their command at rail plus dead band). "
-        f"These runs have {axis} and {guide}; README, \"The model\", says what a vertical axis and a guideway "
-        "change."
+        f"These runs have {axis} and {guide}; docs/guide/model.md says what a vertical axis and a "
+        "guideway change."
     )
 
 
@@ -430,7 +468,8 @@ def _findings_section(results: Results) -> list[str]:
             "rail, so a real amplifier would be slower): " + ("; ".join(notes) if notes else "none") + "."
         ),
     ]
-    disagree = [f"- {f.verdict}: {f.claim}" for f in found if f.verdict != "reproduced"]
+    disagree = [f"- {f.verdict}: {f.claim}" + (f" Why: {f.why}" if f.why and f.verdict != "not judged" else "")
+                for f in found if f.verdict != "reproduced"]
     if disagree:
         lines += ["", "With these parameters edmsim disagrees with the paper, fully or in part, on:", "", *disagree]
         lines += ["", _UNKNOWN_PARAMETERS]

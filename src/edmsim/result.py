@@ -23,6 +23,7 @@ from .params import SolverParams, SystemParams
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
     from .experiments import Experiment
 
@@ -197,6 +198,31 @@ class SimulationResult:
             level=None if spec.level is None else spec.level(self.params),
         )
 
+    @property
+    def overshoot_past_reference_pct(self) -> float:
+        """How far the tracked signal went beyond the reference (``past_reference_<unit>``),
+        in % of the experiment's scale: the reference gap in the EDM run, the commanded move
+        in the servo, the ideal speed in the open loop (the scale of the 2 % settling band).
+        This is the overshoot a reader of the paper means; ``metrics["overshoot_pct"]``
+        (MATLAB's ``stepinfo``) is relative to the travel to the final value instead, which
+        in the EDM run from 280 µm is about twelve times the reference gap."""
+        spec = self.experiment
+        past = self.metrics[f"past_reference_{spec.tracked_unit}"]
+        assert isinstance(past, float)  # a distance, never None
+        return 100.0 * past / abs(spec.scale(self.params))
+
+    @property
+    def reported_metrics(self) -> dict[str, float | bool | None]:
+        """The metrics as edmsim reports them (the CLI's printout, ``metrics.json``,
+        ``report.md``, the playground): :attr:`metrics` with
+        :attr:`overshoot_past_reference_pct` ahead of ``stepinfo``'s ``overshoot_pct``."""
+        reported: dict[str, float | bool | None] = {}
+        for name, value in self.metrics.items():
+            if name == "overshoot_pct":
+                reported["overshoot_past_reference_pct"] = self.overshoot_past_reference_pct
+            reported[name] = value
+        return reported
+
     def beyond_supply(self) -> tuple[float, float] | None:
         """``(peak |motor terminal voltage|, its time)`` when the motor gets more than the
         amplifier's supply ``saturation.voltage_limit_v`` (a linear model has no rail), else None."""
@@ -227,16 +253,21 @@ class SimulationResult:
 
     def plot(
         self, *signals: str, window_ms: tuple[float, float] | None = None, ax: Axes | None = None, **kwargs: Any
-    ) -> Any:
-        """Without ``signals``: the tracked signal against time with its reference; returns
-        the axes. With signals (``result.plot("current_a", "motor_voltage_v")``): each on its
-        own stacked axes in its display unit, with the reference and settling band on the
-        tracked one, optionally for ``window_ms = (start, stop)``; returns the list of axes."""
+    ) -> Figure:
+        """Without ``signals``: the tracked signal against time with its reference (on ``ax``
+        if given). With signals (``result.plot("current_a", "motor_voltage_v")``): each on
+        its own stacked axes in its display unit, with the reference and settling band on the
+        tracked one. Optionally for ``window_ms = (start, stop)``. Returns the figure either
+        way (``.savefig(...)``; its axes are ``.axes``), so one call works for any number of
+        signals."""
         from .plotting import plot_signals, plot_tracked
 
         if signals:
-            return plot_signals([self], signals, window_ms=window_ms)
-        ax = plot_tracked([self], ax=ax, **kwargs)
-        if window_ms is not None:
-            ax.set_xlim(*window_ms)
-        return ax
+            axes = plot_signals([self], signals, window_ms=window_ms)
+        else:
+            axes = [plot_tracked([self], ax=ax, **kwargs)]
+            if window_ms is not None:
+                axes[0].set_xlim(*window_ms)
+        figure = axes[0].get_figure(root=True)
+        assert figure is not None  # axes made by plt.subplots, or the caller's, have their figure
+        return figure

@@ -86,6 +86,11 @@ _UNITS: dict[str, tuple[_Choices, str]] = {
 }
 _LONGEST_FIRST = sorted(_UNITS, key=len, reverse=True)
 
+_LABELS = {"overshoot_pct": "stepinfo overshoot"}
+"""Labels that say more than the name: ``overshoot_pct`` is MATLAB's ``stepinfo`` overshoot,
+relative to the travel to the final value (``overshoot_past_reference_pct`` is the one
+relative to the reference)."""
+
 # integral criteria: name prefix -> (name suffix after the tracked unit, label, time factor)
 _CRITERIA = {"iae_": ("_s", "IAE", "s"), "itae_": ("_s2", "ITAE", "s²")}
 
@@ -143,6 +148,8 @@ def display(name: str, values: ArrayLike | None = None) -> Display:
     Display(scale=1000000.0, unit='µm·s', label='IAE')
     >>> display("iae_rad_s_s").unit
     '(rad/s)·s'
+    >>> display("overshoot_pct").label
+    'stepinfo overshoot'
     >>> display("limit_cycle")
     Display(scale=1.0, unit='', label='limit cycle')
     """
@@ -156,6 +163,7 @@ def display(name: str, values: ArrayLike | None = None) -> Display:
             choices, default, label = ((1.0, ""),), "", field.replace("_", " ")
         else:
             (choices, default), label = _UNITS[suffix], field.removesuffix(f"_{suffix}").replace("_", " ")
+    label = _LABELS.get(field, label)
     scale, unit = _choose(choices, default, values)
     return Display(scale, unit, f"{section.replace('_', ' ')}: {label}" if section else label)
 

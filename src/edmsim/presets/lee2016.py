@@ -43,7 +43,7 @@ Drivetrain (section 2.2.2, Fig. 6a)
     (0.5 rho pi r^4 L). Screw viscous friction 1e-4 N m s/rad: chosen (bearings and nut).
     Ram mass 5 kg: chosen, a small die-sinking quill with electrode holder. Its weight
     and a guideway friction are off (gravity 0, guideway 0 N): the paper's model has
-    neither, and its results are to stay comparable; see README, "The model", for what
+    neither, and its results are to stay comparable; see docs/guide/model.md for what
     a vertical axis changes.
 Controller (eq. 4)
     Gains tuned on the *linear* model, as the paper did (chosen by a grid search over the
