@@ -231,6 +231,34 @@ def test_report_names_the_runs_beyond_the_supply_and_hides_ratios_of_near_zero_a
     assert "a horizontal axis (no weight on the ram) and no guideway friction" in report  # lee2016: both off
 
 
+
+def test_the_edm_overshoot_leads_past_the_reference_gap_and_each_failed_finding_names_its_reason(
+    reproduced: Path,
+) -> None:
+    """The overshoot a paper reader means is past_reference over the reference gap (the
+    nonlinear run goes several µm past a 21 µm gap); stepinfo's, over the 259 µm travel,
+    follows it under its own name. Each finding that does not hold points to its reason
+    from the calibration search."""
+    from edmsim.components.gap_sensor import reference_gap_m
+
+    metrics = json.loads((reproduced / "metrics.json").read_text(encoding="utf-8"))["edm"]
+    for run in metrics.values():
+        assert run["overshoot_past_reference_pct"] == pytest.approx(
+            100 * run["past_reference_m"] / reference_gap_m(lee2016()), rel=1e-12)
+    nonlinear = metrics["nonlinear"]
+    assert nonlinear["overshoot_past_reference_pct"] > 20 * nonlinear["overshoot_pct"]  # the misreading it prevents
+    report = (reproduced / "report.md").read_text(encoding="utf-8")
+    edm = report.split("(Fig. 12)\n", 1)[1].split("## Findings", 1)[0]
+    rows = [line.split(" | ")[0] for line in edm.splitlines() if "overshoot" in line]
+    assert rows == ["| overshoot past reference", "| stepinfo overshoot"]
+    failed = report.split("disagrees with the paper, fully or in part, on:", 1)[1].split("\n\n")[1].splitlines()
+    reasons = {line.split(" Why: ")[0]: line.split(" Why: ")[1] for line in failed if " Why: " in line}
+    assert all(" Why: " in line for line in failed if line.startswith("- not reproduced"))
+    settles = reasons["- not reproduced: Open loop (Fig. 9): the nonlinear motor settles a little later."]
+    assert "first-order" in settles and "docs/findings_calibration.md" in settles
+    overshoot = reasons["- not reproduced: EDM (Fig. 12): the nonlinear run has a lower overshoot."]
+    assert "gains" in overshoot and "docs/findings_calibration.md" in overshoot
+
 @pytest.mark.parametrize(
     ("name", "value", "shown"),
     [
@@ -311,9 +339,9 @@ def test_figures_from_edited_parameters_are_not_titled_as_the_papers(tmp_path: P
     assert edited.exit_code == 0, edited.output
     report = (tmp_path / "edited" / "report.md").read_text(encoding="utf-8")
     assert "![Fig. 9:" not in report and "not the lee2016 preset of the paper's Fig. 9" in report
-    figure = edmsim.simulate(load_config(config), "servo").plot()
-    assert "Lee et al." not in figure.get_title() and "edited parameters" in figure.get_title()
-    assert "Figs. 10-11 of Lee et al. 2016" in edmsim.simulate(lee2016(), "servo").plot().get_title()
+    title = edmsim.simulate(load_config(config), "servo").plot().axes[0].get_title()
+    assert "Lee et al." not in title and "edited parameters" in title
+    assert "Figs. 10-11 of Lee et al. 2016" in edmsim.simulate(lee2016(), "servo").plot().axes[0].get_title()
 
 
 @pytest.mark.parametrize(("duration_s", "moving"), [(0.5, True), (1.0, False)])

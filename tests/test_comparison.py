@@ -45,7 +45,8 @@ def test_compare_runs_every_entry_and_tabulates_its_metrics(preset: SystemParams
     assert [t.get_text() for t in axes[0].get_legend().get_texts()][:2] == ["linear", "nonlinear"]
     shown = runs.display_metrics  # the same table in display units, as the report shows it
     assert shown.loc["nonlinear", "steady state error (µm)"] == pytest.approx(1e6 * direct, rel=1e-12)
-    assert shown.loc["nonlinear", "settling time (ms)"] == pytest.approx(1e3 * table.loc["nonlinear", "settling_time_s"])
+    settling = table.loc["nonlinear", "settling_time_s"]
+    assert shown.loc["nonlinear", "settling time (ms)"] == pytest.approx(1e3 * settling, rel=1e-12)
     never = table.loc["nonlinear", "time_to_reference_s"] is None  # the stuck servo never reaches its target
     assert never and math.isnan(shown.loc["nonlinear", "time to reference (ms)"])
     assert shown["limit cycle"].dtype == bool

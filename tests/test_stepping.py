@@ -175,11 +175,13 @@ def test_steady_machining_and_a_short_circuit_both_earn_rewards_of_order_one() -
     steady = float(np.mean(rewards[-len(rewards) // 4:]))  # the last quarter, at the reference gap
     assert 0.5 < steady < 2.0
     env.reset(seed=0)
-    shorted = []
+    shorted, depth = [], 0.0
     for _ in range(400):  # full feed for 80 ms: onto the workpiece, and held there
         _, reward, _, _, info = env.step(np.array([1.0], dtype=np.float32))
-        if info["short_circuit"]:
+        if info["short_circuit"]:  # on the workpiece at the end of the step: the penalty, less what it machined
+            removed = (info["depth_m"] - depth) / env.reward_scale_m
+            assert reward == pytest.approx(removed - env.short_circuit_penalty, abs=1e-9)
             shorted.append(reward)
-    # the step that makes contact still machined until then; each one held on the workpiece removes nothing
-    assert len(shorted) > 1 and -1.0 < shorted[0] < 0.0
-    assert all(r == -env.short_circuit_penalty == -1.0 for r in shorted[1:])
+        depth = info["depth_m"]
+    held = [r for r in shorted if r == -1.0]  # a step spent on the workpiece throughout removes nothing
+    assert len(held) >= 0.9 * len(shorted) > 100
