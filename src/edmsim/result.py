@@ -214,13 +214,16 @@ class SimulationResult:
     @property
     def reported_metrics(self) -> dict[str, float | bool | None]:
         """The metrics as edmsim reports them (the CLI's printout, ``metrics.json``,
-        ``report.md``, the playground): :attr:`metrics` with
-        :attr:`overshoot_past_reference_pct` ahead of ``stepinfo``'s ``overshoot_pct``."""
+        ``report.md``, the playground): :attr:`metrics` led, where ``stepinfo``'s
+        ``overshoot_pct`` was, by :attr:`overshoot_past_reference_pct` and
+        ``past_reference_<unit>``, then ``overshoot_pct``."""
+        past = f"past_reference_{self.experiment.tracked_unit}"
         reported: dict[str, float | bool | None] = {}
         for name, value in self.metrics.items():
             if name == "overshoot_pct":
                 reported["overshoot_past_reference_pct"] = self.overshoot_past_reference_pct
-            reported[name] = value
+                reported[past] = self.metrics[past]
+            reported.setdefault(name, value)
         return reported
 
     def beyond_supply(self) -> tuple[float, float] | None:
