@@ -16,7 +16,7 @@ import stat
 import textwrap
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import tomli_w
 
@@ -24,7 +24,7 @@ from .parameter_info import closest_path, format_value, parameter_info
 from .params import BLOCKS, ParameterError, SystemParams, matched_control_gain_m_per_v
 from .presets import get_preset
 
-__all__ = ["load_config", "parse_config", "read_toml", "to_toml"]
+__all__ = ["load_config", "open_regular", "parse_config", "read_toml", "to_toml"]
 
 MAX_TOML_BYTES = 16 * 2**20
 """The largest parameter or sweep file read (16 MiB); a longer one is refused, not read."""
@@ -122,20 +122,24 @@ def _did_you_mean(name: str, candidates: list[str]) -> str:
     return f" (did you mean {match!r}?)" if match else ""
 
 
-def read_toml(path: Path) -> tuple[str, dict[str, Any]]:
-    """The text and parsed document of a TOML file; every error is one sentence."""
+def open_regular(path: Path, kind: str) -> BinaryIO:
+    """``path`` open for binary reading; one sentence naming ``kind`` ("TOML file") if it
+    cannot be opened or is not a regular file (a FIFO is refused, not waited for)."""
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # a FIFO must not block the open
     except OSError as err:
-        raise ParameterError(f"{path}: cannot read the file ({err.strerror}).") from None
+        raise ParameterError(f"{path}: cannot read the {kind} ({err.strerror}).") from None
     mode = os.fstat(fd).st_mode
     if not stat.S_ISREG(mode):
         os.close(fd)
-        if stat.S_ISDIR(mode):
-            raise ParameterError(f"{path}: cannot read the file (Is a directory).")
-        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a device or other special file"
-        raise ParameterError(f"{path}: cannot read it as a TOML file: it is {kind}, not a regular file.")
-    with os.fdopen(fd, "rb") as file:
+        what = "a folder" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a device or special file"
+        raise ParameterError(f"{path}: cannot read the {kind}: it is {what}, not a regular file.")
+    return os.fdopen(fd, "rb")
+
+
+def read_toml(path: Path) -> tuple[str, dict[str, Any]]:
+    """The text and parsed document of a TOML file; every error is one sentence."""
+    with open_regular(path, "TOML file") as file:
         size = os.fstat(file.fileno()).st_size
         if size > MAX_TOML_BYTES:
             raise ParameterError(

@@ -43,19 +43,21 @@ import numpy as np
 import pandas as pd
 
 from .batch import STATS_COLUMNS, simulate_batch
-from .config import load_config, read_toml
+from .config import read_toml
 from .experiments import EXPERIMENTS, Model
 from .metrics import FLAG_METRICS, metric_names
 from .parameter_info import closest_path
 from .params import ParameterError, SystemParams, block_fields
-from .presets import get_preset
+from .provenance import check_folder
 from .result import SimulationError, remove_stale_temp_files, write_atomic, write_json
+from .spec_tables import spec_base, spec_start, spec_table
 
 __all__ = [
     "GridAxis",
     "Normal",
     "SweepSpec",
     "Uniform",
+    "check_run_count",
     "chunk_path",
     "figure_path",
     "load_sweep_spec",
@@ -85,6 +87,14 @@ MAX_CHUNK_SIZE = 100_000
 """The most variants in one chunk: a chunk's parameter sets are all in memory at once."""
 MAX_LHS_CELLS = 5 * 10**7
 """The largest Latin hypercube, samples x parameters (it is held in memory, 8 bytes a cell)."""
+
+
+def check_run_count(count: int, what: str, fix: str, *, limit: int = MAX_VARIANTS, unit: str = "runs") -> None:
+    """Refuse ``what`` (a sweep, a tune or fit spec) if it has more than ``limit`` ``unit``,
+    before any of them is built: at most :data:`MAX_VARIANTS` runs in all, and at most
+    :data:`MAX_CHUNK_SIZE` parameter sets held in memory at once. ``fix`` says how to shrink it."""
+    if count > limit:
+        raise ParameterError(f"{what} has {count} {unit}, which is not allowed: at most {limit:.0e} ({fix}).")
 
 
 def _integer(name: str, value: Any, minimum: int) -> int:
@@ -295,11 +305,7 @@ class SweepSpec:
                 f"parameters: samples x parameters must be at most {MAX_LHS_CELLS:.0e}, as the Latin hypercube is "
                 "held in memory (use method = 'random' for more)."
             )
-        if self.n_variants > MAX_VARIANTS:
-            raise ParameterError(
-                f"the sweep has {self.n_variants} variants, which is not allowed: at most {MAX_VARIANTS:.0e} "
-                "(split it into several sweeps)."
-            )
+        check_run_count(self.n_variants, "the sweep", "split it into several sweeps", unit="variants")
         numeric = [m for m in self.metric_columns if m not in FLAG_METRICS]
         if self.plot_metric not in numeric:
             raise ParameterError(
@@ -442,12 +448,7 @@ def _check_grid_size(parameters: dict[str, Any]) -> None:
             num = len(num) if isinstance(num, list) else num
             if isinstance(num, int) and not isinstance(num, bool) and num >= 1:
                 sizes.append(num)
-    total = math.prod(sizes)
-    if total > MAX_VARIANTS:
-        raise ParameterError(
-            f"the sweep has {total} variants, which is not allowed: at most {MAX_VARIANTS:.0e} "
-            "(split it into several sweeps)."
-        )
+    check_run_count(math.prod(sizes), "the sweep", "split it into several sweeps", unit="variants")
 
 
 def parse_parameter(path: str, entry: Any, method: str) -> Parameter:
@@ -491,31 +492,6 @@ def parse_parameter(path: str, entry: Any, method: str) -> Parameter:
     return Normal(path, entry["mean"], entry["std"])
 
 
-def _base(sweep: dict[str, Any], overrides: Any, root: Path) -> SystemParams:
-    """The base parameter set: the preset or config file, then the ``[base]`` overrides."""
-    if "preset" in sweep and "config" in sweep:
-        raise ParameterError("sweep.preset and sweep.config exclude each other: the config file names its own preset.")
-    if "config" in sweep:
-        if not isinstance(sweep["config"], str):
-            raise ParameterError(
-                f"sweep.config = {sweep['config']!r} has the wrong type: expected a path to a TOML parameter file."
-            )
-        base = load_config(root / sweep["config"])
-    else:
-        preset = sweep.get("preset", "lee2016")
-        if not isinstance(preset, str):
-            raise ParameterError(
-                f"sweep.preset = {preset!r} has the wrong type: expected a preset name such as 'lee2016'."
-            )
-        base = get_preset(preset)
-    if not isinstance(overrides, dict):
-        raise ParameterError(f'base = {overrides!r} has the wrong type: expected a table of "section.field" = value.')
-    try:
-        return base.with_values(overrides)
-    except ParameterError as err:
-        raise ParameterError(f"[base]: {err}") from None
-
-
 def parse_sweep_spec(doc: dict[str, Any], source: str = "sweep spec", root: Path | str = ".") -> SweepSpec:
     """Build a :class:`SweepSpec` from a parsed TOML document (tables ``[sweep]``,
     optional ``[base]`` and ``[parameters]``); ``config`` paths are relative to ``root``.
@@ -526,14 +502,7 @@ def parse_sweep_spec(doc: dict[str, Any], source: str = "sweep spec", root: Path
                 raise ParameterError(
                     f"unknown key {key!r}: allowed top-level tables are [sweep], [base] and [parameters]."
                 )
-        sweep, parameters = doc.get("sweep", {}), doc.get("parameters")
-        if not isinstance(sweep, dict):
-            raise ParameterError(f"sweep = {sweep!r} has the wrong type: expected a table [sweep].")
-        for key in sweep:
-            if key not in _SWEEP_KEYS:
-                raise ParameterError(
-                    f"unknown key 'sweep.{key}': allowed keys in [sweep] are {', '.join(_SWEEP_KEYS)}."
-                )
+        sweep, parameters = spec_table(doc, "sweep", _SWEEP_KEYS), doc.get("parameters")
         if not isinstance(parameters, dict):
             raise ParameterError("[parameters] is missing: name at least one parameter to sweep.")
         overrides = doc.get("base", {})
@@ -550,7 +519,7 @@ def parse_sweep_spec(doc: dict[str, Any], source: str = "sweep spec", root: Path
         return SweepSpec(
             experiment=sweep.get("experiment", "servo"),
             model=sweep.get("model", "nonlinear"),
-            base=_base(sweep, overrides, Path(root)),
+            base=spec_base(spec_start("sweep", sweep, Path(root)), doc),
             method=cast("Method", method),  # one of METHODS, checked above
             parameters=tuple(parse_parameter(path, entry, method) for path, entry in parameters.items()),
             samples=sweep.get("samples"),
@@ -846,6 +815,7 @@ def _prepare_output(out: Path, spec: SweepSpec, spec_text: str) -> set[int]:
     left by a killed run, copy the spec, and return the chunks already done. A chunk file
     that is damaged or holds other rows is named and recomputed (replaced when it is done)."""
     manifest_path, chunks = out / "manifest.json", out / "chunks"
+    check_folder(out, spec.base)  # a folder of another run's results (simulate, tune ...) is refused
     if manifest_path.exists() or manifest_path.is_symlink():
         try:
             old_hash = json.loads(manifest_path.read_text(encoding="utf-8"))["spec_hash"]

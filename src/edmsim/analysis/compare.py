@@ -80,6 +80,7 @@ from ..batch import simulate_batch
 from ..components.servo_drive import input_range_v
 from ..experiments import EXPERIMENTS, Model, simulate
 from ..params import ParameterError, SystemParams
+from ..provenance import check_folder
 from ..result import SimulationResult, write_atomic, write_json
 from .tune import OBJECTIVES, PENALTY, Bound, TuneSpec, duration_path, tune, violations
 
@@ -644,11 +645,13 @@ def run_compare(
     """``edmsim compare``: :func:`compare_controllers` on each experiment; write
     ``compare.md``, ``compare.json``, ``compare_<experiment>.png`` and each contender's
     representative tuned set as ``tuned/<experiment>_<kind>[_linear].toml``. ``horizons_s``
-    overrides :data:`HORIZON_S` (short runs for tests)."""
+    overrides :data:`HORIZON_S` (short runs for tests). A folder that holds results of other
+    parameters is refused (:func:`~edmsim.provenance.check_folder`)."""
     from ..config import to_toml
     from ..plotting import save_figure
 
     out = Path(out_dir)
+    check_folder(out, base)  # before the tuning: a folder of other parameters' results is refused
     results: dict[str, Ranking] = {}
     for experiment in experiments:
         if progress:

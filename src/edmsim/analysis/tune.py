@@ -45,12 +45,13 @@ import pandas as pd
 
 from ..batch import simulate_batch
 from ..components.servo_drive import input_range_v
-from ..config import load_config, read_toml, to_toml
+from ..config import read_toml, to_toml
 from ..experiments import Model, experiment_spec, simulate
 from ..params import ParameterError, SystemParams, block_fields
-from ..presets import get_preset
+from ..provenance import check_folder
 from ..result import SimulationResult, write_atomic, write_json
-from ..sweep import Uniform, parse_parameter
+from ..spec_tables import spec_base, spec_start, spec_table
+from ..sweep import MAX_CHUNK_SIZE, Uniform, check_run_count, parse_parameter
 
 __all__ = ["OBJECTIVES", "PENALTY", "Bound", "TuneSpec", "TuneResult", "violations", "parse_tune_spec",
            "load_tune_spec", "tune", "run_tune", "evolve"]
@@ -108,6 +109,19 @@ class TuneSpec:
     def __post_init__(self) -> None:
         if self.validation_duration_s is not None:
             check_validation_duration(self.base, self.experiment, self.validation_duration_s)
+        plants = max(self.robust_samples, 1)
+        generation = generation_size(self.population, len(self.parameters)) * plants
+        fix = "lower tune.generations, tune.population or tune.robust_samples, or tune fewer parameters"
+        check_run_count(generation, "a generation of the tune", fix, limit=MAX_CHUNK_SIZE,
+                        unit="runs built in memory at once")
+        validation = self.validation_candidates * plants if self.validation_duration_s is not None else 0
+        check_run_count((self.generations + 1) * generation + validation, "the tune", fix)
+        try:
+            self.candidate(self.start())
+        except ParameterError as err:
+            raise ParameterError(
+                f"the start point (the base values, clipped into the [parameters] ranges) is refused: {err}"
+            ) from None
 
     def start(self) -> np.ndarray:
         """The start point in search coordinates: the base values, clipped into the ranges."""
@@ -128,6 +142,12 @@ class TuneSpec:
             {path: base[path] * (1.0 + rel * rng.uniform(-1.0, 1.0)) for path, rel in self.spread.items()}
             for _ in range(self.robust_samples)
         ]
+
+
+def generation_size(population: int, parameters: int) -> int:
+    """The candidates of one generation of :func:`evolve`: ``population`` per parameter, at
+    least 5 (SciPy's ``differential_evolution``)."""
+    return max(5, population * parameters)
 
 
 def _value(params: SystemParams, path: str) -> float:
@@ -220,8 +240,7 @@ class _Evaluator:
         return violations(row, max_tail_swing_m=self.spec.max_tail_swing_m, voltage_limit_v=self.voltage_limit_v)
 
     def _metrics(self, x: np.ndarray) -> pd.DataFrame:
-        variants = [self.spec.candidate(xi).with_values(plant) for xi in x for plant in self.plants]
-        return self.run(variants)
+        return run_allowed([(self.spec.candidate, xi, plant) for xi in x for plant in self.plants], self.run)
 
     def __call__(self, x_columns: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(np.asarray(x_columns).T)  # differential_evolution gives (n_params, n_candidates)
@@ -244,10 +263,34 @@ class _Evaluator:
             self.rows.append({
                 "generation": self.generation, "cost": cost, "feasible": feasible,
                 **{b.path: b.from_search(v) for b, v in zip(self.spec.parameters, xi, strict=True)},
-                **{f"mean_{c}": float(rows[c].mean()) for c in (_metric(self.spec, n) for n in self.spec.objective)},
+                **{f"mean_{c}": float(rows[c].mean()) if c in rows else math.nan
+                   for c in (_metric(self.spec, n) for n in self.spec.objective)},
             })
         self.generation += 1
         return costs
+
+
+def run_allowed(
+    variants: Sequence[tuple[Callable[[np.ndarray], SystemParams], np.ndarray, dict[str, float]]],
+    run: Callable[[list[SystemParams]], pd.DataFrame],
+) -> pd.DataFrame:
+    """One row per variant ``(candidate, x, plant)``: the run of ``candidate(x)`` changed by
+    ``plant``, all in one call of ``run``; a variant the parameter rules refuse (a breakaway
+    below the Coulomb torque ...) is not run: its row has the status ``refused (why)``."""
+    allowed: dict[int, SystemParams] = {}
+    refused: dict[int, str] = {}
+    for k, (candidate, x, plant) in enumerate(variants):
+        try:
+            allowed[k] = candidate(x).with_values(plant)
+        except ParameterError as err:
+            refused[k] = f"refused ({err})"
+    if not refused:
+        return run(list(allowed.values()))
+    table = run(list(allowed.values())) if allowed else pd.DataFrame({"status": pd.Series(dtype=object)})
+    table = table.set_axis(list(allowed)).reindex(range(len(variants)))
+    table["status"] = table["status"].astype(object)
+    table.loc[list(refused), "status"] = list(refused.values())
+    return table
 
 
 def _local_runner(spec: TuneSpec) -> Callable[[list[SystemParams]], pd.DataFrame]:
@@ -391,14 +434,25 @@ def _integer(name: str, value: Any, minimum: int, maximum: int) -> int:
     return value
 
 
-def _bound(path: str, entry: Any, base: SystemParams) -> Bound:
+def _is_numeric(path: str) -> bool:
     section, _, key = path.partition(".")
-    fields = block_fields(section)
-    if key not in fields or fields[key].type != "float" or section == "solver":
+    field = block_fields(section).get(key)
+    return field is not None and field.type == "float" and section != "solver"
+
+
+def is_tunable(path: str, base: SystemParams) -> bool:
+    """Whether ``path`` names a real-valued parameter of ``base`` outside the solver block
+    (for the controller, a field of ``base``'s controller kind)."""
+    section, _, key = path.partition(".")
+    return _is_numeric(path) and (section != "controller" or key in set(type(base.controller).__dataclass_fields__))
+
+
+def _bound(path: str, entry: Any, base: SystemParams) -> Bound:
+    if not _is_numeric(path):
         raise ParameterError(
             f"parameters.{path} cannot be tuned: name a numeric parameter such as 'controller.kp_v_per_m'."
         )
-    if section == "controller" and key not in set(type(base.controller).__dataclass_fields__):
+    if not is_tunable(path, base):
         raise ParameterError(
             f"parameters.{path} is not a parameter of the {base.controller.kind!r} controller: set [tune] controller "
             "or pick one of its fields."
@@ -408,29 +462,13 @@ def _bound(path: str, entry: Any, base: SystemParams) -> Bound:
     return Bound(path, r.low, r.high, r.log)
 
 
-def _spec_table(doc: dict[str, Any], name: str, allowed: set[str]) -> dict[str, Any]:
-    """The spec's ``[name]`` table, refused if it holds a key outside ``allowed``."""
-    table = doc.get(name, {})
-    if not isinstance(table, dict) or set(table) - allowed:
-        raise ParameterError(
-            f"[{name}] has unknown keys {sorted(set(table) - allowed)}; allowed: {', '.join(sorted(allowed))}."
-        )
-    return table
-
-
 def _spec_model_and_base(name: str, table: dict[str, Any], root: Path | str) -> tuple[Model, SystemParams]:
     """The ``model`` of a ``[tune]`` or ``[fit]`` table and the parameters it starts from: its
     ``preset`` or its ``config`` file (relative to ``root``), never both."""
     model = table.get("model", "nonlinear")
     if model not in ("linear", "nonlinear"):
         raise ParameterError(f"{name}.model = {model!r} is not allowed: choose 'linear' or 'nonlinear'.")
-    if "preset" in table and "config" in table:
-        raise ParameterError(
-            f"{name}.preset and {name}.config exclude each other: the config file names its own preset."
-        )
-    if "config" in table:
-        return model, load_config(Path(root) / table["config"])
-    return model, get_preset(table.get("preset", "lee2016"))
+    return model, spec_start(name, table, Path(root))
 
 
 def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path | str = ".") -> TuneSpec:
@@ -442,9 +480,9 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
             raise ParameterError(
                 f"unknown table {sorted(unknown)[0]!r}; allowed: tune, objective, parameters, base, spread."
             )
-        t = _spec_table(doc, "tune", {"experiment", "model", "preset", "config", "controller", "generations",
-                                      "population", "seed", "robust_samples", "robust", "max_tail_swing_m",
-                                      "validation_duration_s", "validation_candidates"})
+        t = spec_table(doc, "tune", ("experiment", "model", "preset", "config", "controller", "generations",
+                                     "population", "seed", "robust_samples", "robust", "max_tail_swing_m",
+                                     "validation_duration_s", "validation_candidates"))
         experiment = t.get("experiment", "edm")
         if experiment not in ("servo", "edm"):
             raise ParameterError(
@@ -453,20 +491,24 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
         model, base = _spec_model_and_base("tune", t, root)
         if "controller" in t:
             base = base.with_values({"controller.kind": t["controller"]})
-        base = base.with_values(doc.get("base", {}))
-        parameters = tuple(_bound(path, entry, base) for path, entry in doc.get("parameters", {}).items())
+        base = spec_base(base, doc)
+        parameters = tuple(_bound(path, entry, base) for path, entry in spec_table(doc, "parameters").items())
         if not parameters:
             raise ParameterError(
                 "[parameters] is empty: name at least one parameter to tune, "
                 'e.g. "controller.kp_v_per_m" = { low = 5e4, high = 1e6, scale = "log" }.'
             )
-        objective = doc.get("objective", {"itae": 1.0})
+        objective = spec_table(doc, "objective") if "objective" in doc else {"itae": 1.0}
+        if not objective:
+            raise ParameterError(
+                f"[objective] is empty: give at least one weight > 0 of {', '.join(OBJECTIVES)}, e.g. itae = 1."
+            )
         for name, weight in objective.items():
             if name not in OBJECTIVES:
                 raise ParameterError(f"objective.{name} is unknown: choose from {', '.join(OBJECTIVES)}.")
             _number(f"objective.{name}", weight, positive=True)
         spread = {}
-        for path, rel in doc.get("spread", {}).items():
+        for path, rel in spec_table(doc, "spread").items():
             section, _, key = path.partition(".")
             plant = section in ("motor", "friction", "dead_zone", "backlash", "drivetrain")
             if not plant or key not in block_fields(section):
@@ -516,11 +558,13 @@ def run_tune(
     spec_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None, progress: bool = True
 ) -> TuneResult:
     """``edmsim tune``: optimise, then write ``best.toml``, ``history.parquet``,
-    ``convergence.png``, ``before_after.png`` and ``tune.json`` into ``out_dir``."""
+    ``convergence.png``, ``before_after.png`` and ``tune.json`` into ``out_dir`` (refused if
+    it holds results of other parameters, :func:`~edmsim.provenance.check_folder`)."""
     from ..plotting import save_figure
 
     spec = load_tune_spec(spec_path)
     out = Path(out_dir)
+    check_folder(out, spec.base)  # before the run: a folder of other parameters' results is refused
     result = tune(spec, scheduler=scheduler, progress=progress)
     write_atomic(out / "best.toml", lambda tmp: tmp.write_text(to_toml(result.best), encoding="utf-8"))
     write_atomic(out / "history.parquet", lambda tmp: result.history.to_parquet(tmp, index=False))

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ...config import to_toml
+from ...provenance import check_folder
 from ...result import write_atomic, write_json
 from ...units import display
 from .spec import load_fit_spec
@@ -252,11 +253,13 @@ def _listed(pair: tuple[float, float] | None) -> list[float] | None:
 
 
 def run_fit(spec_path: str | Path, out_dir: str | Path, *, progress: bool = True) -> TraceFit | TargetFit:
-    """``edmsim fit``: estimate, then write the files of the module docstring into ``out_dir``."""
+    """``edmsim fit``: estimate, then write the files of the module docstring into ``out_dir``
+    (refused if it holds results of other parameters, :func:`~edmsim.provenance.check_folder`)."""
     from ...plotting import save_figure
 
     spec = load_fit_spec(spec_path)
     out = Path(out_dir)
+    check_folder(out, spec.base)  # before the fit: a folder of other parameters' results is refused
     doc: dict[str, Any] = {
         "mode": spec.mode,
         "model": spec.model,

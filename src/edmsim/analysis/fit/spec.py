@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,11 +34,15 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from ...config import read_toml
+from ...components.servo_drive import input_range_v
+from ...config import open_regular, read_toml
 from ...experiments import EXPERIMENTS, Model, experiment_spec
 from ...metrics import metric_names
-from ...params import ParameterError, SystemParams, block_fields
-from ..tune import Bound, _bound, _integer, _number, _spec_model_and_base, _spec_table, _value
+from ...parameter_info import PlausibilityWarning
+from ...params import ParameterError, SystemParams
+from ...spec_tables import spec_base, spec_table
+from ...sweep import MAX_CHUNK_SIZE, check_run_count
+from ..tune import Bound, _bound, _integer, _number, _spec_model_and_base, _value, generation_size, is_tunable
 
 __all__ = [
     "COMMAND",
@@ -56,6 +61,11 @@ MISSING_VIOLATION = 10.0
 """The violation (decades) of a target value that cannot be computed (a failed run, 0/0)."""
 STARTS_PER_PARAMETER = 16
 """Default global-stage start points per free parameter."""
+PLAUSIBLE_REACH = 10.0
+"""A length (``_m``) or velocity (``_m_s``) column warns when it exceeds this multiple of
+what the drive can reach at all (:func:`drive_reach`): data in µm or mm taken as metres
+exceed it by 100 to 10⁶ times, while the margin covers the linear model's unsaturated
+command and a ram that gravity back-drives."""
 
 
 # --- the spec -----------------------------------------------------------------------------------------
@@ -170,6 +180,14 @@ class FitSpec:
     times: dict[str, str] = field(default_factory=dict)
     """Free parameters searched as a factor of another parameter's value (path -> that path)."""
 
+    def __post_init__(self) -> None:
+        fix = "lower fit.max_evaluations" + ("" if self.data else ", fit.population or the free parameters")
+        if not self.data:
+            check_run_count(generation_size(self.population, len(self.parameters)), "a generation of the fit", fix,
+                            limit=MAX_CHUNK_SIZE, unit="candidates built in memory at once")
+        runs = len(self.data) or len({(e, m) for t in self.targets for _, e, m, _ in t.terms})
+        check_run_count(self.max_evaluations * runs, "the fit", fix)
+
     def start(self) -> np.ndarray:
         """The start point in search coordinates: the base values, clipped into the ranges."""
         return np.array([b.to_search(min(max(self._base_value(b.path), b.low), b.high)) for b in self.parameters])
@@ -189,17 +207,71 @@ class FitSpec:
         return self.base.with_values(self.values(x))
 
 
+_SNIFF_BYTES = 1 << 16
+"""A CSV file is refused if its first 64 KiB hold a NUL byte (it is not text)."""
+
+
 def _read_table(path: Path) -> pd.DataFrame:
-    try:
-        if path.suffix.lower() == ".parquet":
-            return pd.read_parquet(path)
-        if path.suffix.lower() == ".csv":
-            return pd.read_csv(path)
-    except (OSError, ValueError) as err:
-        raise ParameterError(f"cannot read the trace table ({err}).") from None
-    raise ParameterError(
-        f"the trace table must be a .csv or .parquet file, not {path.suffix or 'a file without suffix'!r}."
-    )
+    """A trace table: a regular .csv (text) or .parquet file; an error quotes at most 200
+    characters of what the reader said."""
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise ParameterError(
+            f"the trace table must be a .csv or .parquet file, not {path.suffix or 'a file without suffix'!r}."
+        )
+    with open_regular(path, "trace table") as file:
+        if suffix == ".csv" and b"\0" in file.read(_SNIFF_BYTES):
+            raise ParameterError("cannot read the trace table: it holds NUL bytes, and a CSV file is text.")
+        file.seek(0)
+        try:
+            return pd.read_parquet(file) if suffix == ".parquet" else pd.read_csv(file)
+        except (OSError, ValueError) as err:
+            raise ParameterError(f"cannot read the trace table ({' '.join(str(err).split()):.200}).") from None
+
+
+def _numbers(table: pd.DataFrame, column: str, where: str) -> np.ndarray:
+    """The ``column`` of ``table`` as floats; the first cell that is not a finite number is
+    named by its row (data rows count from 1, the header is not one) and value."""
+    values = pd.to_numeric(table[column], errors="coerce").to_numpy(dtype=float)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row = int(np.argmax(bad))
+        raise ParameterError(
+            f"{where}: column {column!r} holds {table[column].iloc[row]!r:.40} in row {row + 1}, which is not "
+            "allowed: every cell must be a finite number (SI units)."
+        )
+    return values
+
+
+def drive_reach(run: SystemParams, command_v: float, duration_s: float) -> dict[str, float]:
+    """The largest electrode speed (``"m_s"``) and position (``"m"``) the drive can reach
+    in ``duration_s`` under at most ``command_v``: the motor's no-load speed at that voltage,
+    ``omega = V / K_e`` (eq. 1 at steady state with no load and no friction), through the gear
+    and the lead screw, ``v = (p / 2 pi) omega / n``, for the whole run from the initial
+    position."""
+    dt = run.drivetrain
+    speed = command_v / run.motor.back_emf_constant_v_s_per_rad / dt.gear_ratio * dt.lead_m / (2.0 * math.pi)
+    return {"m_s": speed, "m": abs(run.experiment.initial_electrode_position_m) + speed * duration_s}
+
+
+def _check_scale(where: str, run: SystemParams, data: DataSet) -> None:
+    """Warn for a length or velocity column far beyond :func:`drive_reach` (a unit slip)."""
+    command = input_range_v(run)
+    if data.command_v is not None:
+        command = max(command, float(np.max(np.abs(data.command_v))))
+    reach = drive_reach(run, command, float(data.time_s[-1]))
+    for signal, values in data.signals.items():
+        unit = "m_s" if signal.endswith("_m_s") else "m" if signal.endswith("_m") else None
+        peak = float(np.max(np.abs(values)))
+        if unit is not None and peak > PLAUSIBLE_REACH * reach[unit]:
+            shown = unit.replace("_", "/")
+            warnings.warn(
+                f"{where}: column {signal!r} reaches {peak:.3g} {shown}, more than {PLAUSIBLE_REACH:g} times the "
+                f"{reach[unit]:.3g} {shown} the drive can reach at all here (no-load speed at {command:.3g} V): "
+                "is it in µm or mm instead of SI units?",
+                PlausibilityWarning,
+                stacklevel=2,
+            )
 
 
 def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
@@ -225,14 +297,23 @@ def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
     except ParameterError as err:
         raise ParameterError(f"{name}.file = {entry['file']!r}: {err}") from None
     time_column = entry.get("time_column", "time_s")
+    if not isinstance(time_column, str):
+        raise ParameterError(f"{name}.time_column = {time_column!r:.80} has the wrong type: expected a column name.")
     signals = entry.get("signals")
-    if not isinstance(signals, list) or not signals or not all(isinstance(s, str) for s in signals):
+    if (
+        not isinstance(signals, list)
+        or not signals
+        or not all(isinstance(s, str) for s in signals)
+        or len(set(signals)) < len(signals)
+    ):
         raise ParameterError(
-            f"{name}.signals = {signals!r} is not allowed: list the signal columns to fit, "
+            f"{name}.signals = {signals!r:.80} is not allowed: list the signal columns to fit, each once, "
             "e.g. ['electrode_position_m']."
         )
     known = set(_signal_names(experiment, base.controller.kind))
     for s in signals:
+        if s in (time_column, "time_s"):
+            raise ParameterError(f"{name}.signals: {s!r} is the time axis, not a signal to fit: leave it out.")
         if s not in known:
             raise ParameterError(
                 f"{name}.signals: {s!r} is not a signal of the {experiment!r} experiment; "
@@ -244,10 +325,9 @@ def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
             raise ParameterError(
                 f"{name}: {path.name} has no column {column!r}; it has {', '.join(map(str, table.columns))}."
             )
-    columns = {c: table[c].to_numpy(dtype=float) for c in (time_column, *signals, *command_column)}
-    for c, values in columns.items():
-        if values.size < 2 or not np.all(np.isfinite(values)):
-            raise ParameterError(f"{name}: column {c!r} of {path.name} must hold at least 2 finite numbers.")
+    if len(table) < 2:
+        raise ParameterError(f"{name}: {path.name} has {len(table)} rows, which is not allowed: at least 2.")
+    columns = {c: _numbers(table, c, f"{name}: {path.name}") for c in (time_column, *signals, *command_column)}
     time = columns.pop(time_column)
     command = columns.pop("voltage_cmd_v") if command_column else None
     if np.any(np.diff(time) <= 0.0) or time[0] < 0.0:
@@ -278,18 +358,20 @@ def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
     sigma = {
         s: (_number(f"{name}.sigma.{s}", sigma_entry[s], positive=True) if s in sigma_entry else None) for s in signals
     }
-    return DataSet(str(path), experiment, time, columns, sigma, dict(changes), command)
+    data = DataSet(str(path), experiment, time, columns, sigma, dict(changes), command)
+    _check_scale(f"{name}: {path.name}", run, data)
+    return data
 
 
 def _signal_names(experiment: str, controller: str) -> tuple[str, ...]:
-    """The signals a data set of ``experiment`` may fit (the ``command`` experiment's
-    input, ``voltage_cmd_v``, is not one: it is what the table prescribes)."""
+    """The signals a data set of ``experiment`` may fit (not ``time_s``, the time axis; nor
+    the ``command`` experiment's input, ``voltage_cmd_v``: it is what the table prescribes)."""
     from ...experiments import system_for
     from ...stepping import stepping_system
 
     if experiment == COMMAND:
         return tuple(s for s in stepping_system("servo").signal_names if s not in ("time_s", "voltage_cmd_v"))
-    return tuple(system_for(experiment, controller).signal_names)
+    return tuple(s for s in system_for(experiment, controller).signal_names if s != "time_s")
 
 
 def _target(k: int, entry: Any) -> Target:
@@ -373,26 +455,21 @@ def parse_fit_spec(doc: dict[str, Any], source: str = "fit spec", root: Path | s
         unknown = set(doc) - {"fit", "parameters", "base", "data", "target"}
         if unknown:
             raise ParameterError(f"unknown table {sorted(unknown)[0]!r}; allowed: fit, parameters, base, data, target.")
-        f = _spec_table(doc, "fit", {"preset", "config", "model", "generations", "population", "seed",
-                                     "max_evaluations", "starts", "refine", "interval_level"})
+        f = spec_table(doc, "fit", ("preset", "config", "model", "generations", "population", "seed",
+                                    "max_evaluations", "starts", "refine", "interval_level"))
         model, base = _spec_model_and_base("fit", f, root)
-        base = base.with_values(doc.get("base", {}))
+        base = spec_base(base, doc)
         free, fixed, times = [], {}, {}
-        for path, entry in doc.get("parameters", {}).items():
+        for path, entry in spec_table(doc, "parameters").items():
             if isinstance(entry, dict) and set(entry) == {"value"}:
                 fixed[path] = _number(f"parameters.{path}.value", entry["value"])
             else:
                 if isinstance(entry, dict) and "times" in entry:
                     entry = dict(entry)
                     of = entry.pop("times")
-                    if (
-                        of == path
-                        or not isinstance(of, str)
-                        or of in times
-                        or of.partition(".")[2] not in block_fields(of.partition(".")[0])
-                    ):
+                    if of == path or not isinstance(of, str) or of in times or not is_tunable(of, base):
                         raise ParameterError(
-                            f"parameters.{path}.times = {of!r} is not allowed: name another numeric parameter, "
+                            f"parameters.{path}.times = {of!r:.80} is not allowed: name another numeric parameter, "
                             'e.g. times = "friction.coulomb_torque_nm".'
                         )
                     times[path] = of
