@@ -815,7 +815,6 @@ def _prepare_output(out: Path, spec: SweepSpec, spec_text: str) -> set[int]:
     left by a killed run, copy the spec, and return the chunks already done. A chunk file
     that is damaged or holds other rows is named and recomputed (replaced when it is done)."""
     manifest_path, chunks = out / "manifest.json", out / "chunks"
-    check_folder(out, spec.base)  # a folder of another run's results (simulate, tune ...) is refused
     if manifest_path.exists() or manifest_path.is_symlink():
         try:
             old_hash = json.loads(manifest_path.read_text(encoding="utf-8"))["spec_hash"]
@@ -992,7 +991,8 @@ def run_sweep(
     scheduler and waiting for its first worker each take at most ``connect_timeout``
     seconds; with nothing left to run, the scheduler is not contacted. Then writes
     ``metrics.parquet``, ``metrics.nc`` and the figure. ``progress`` shows a bar on stderr.
-    One run at a time per ``out_dir`` (a lock file refuses a second).
+    One run at a time per ``out_dir`` (a lock file refuses a second); a folder that holds
+    results of other parameters is refused (:func:`~edmsim.provenance.check_folder`).
     """
     from tqdm import tqdm
 
@@ -1006,6 +1006,7 @@ def run_sweep(
     spec_text, spec = _read_spec(spec_path)
     if scheduler is not None:
         scheduler = _check_address(scheduler)
+    check_folder(out, spec.base)  # a folder of another run's results (simulate, tune ...) is refused
     out.mkdir(parents=True, exist_ok=True)
     with _locked(out):
         finished = _prepare_output(out, spec, spec_text)

@@ -323,7 +323,7 @@ def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
     for column in (time_column, *signals, *command_column):
         if column not in table.columns:
             raise ParameterError(
-                f"{name}: {path.name} has no column {column!r}; it has {', '.join(map(str, table.columns))}."
+                f"{name}: {path.name} has no column {column!r}; it has {', '.join(map(str, table.columns))!s:.200}."
             )
     if len(table) < 2:
         raise ParameterError(f"{name}: {path.name} has {len(table)} rows, which is not allowed: at least 2.")
