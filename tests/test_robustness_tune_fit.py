@@ -182,6 +182,14 @@ def test_a_tune_start_that_breaks_a_cross_field_rule_is_one_sentence(tmp_path: P
     assert_one_sentence_error(result, "the start point", "friction.breakaway_torque_nm", "coulomb")
 
 
+def test_a_spread_that_scatters_plants_outside_the_rules_is_one_sentence(tmp_path: Path) -> None:
+    """Coulomb ±90 % around 2 mN m reaches above the 3 mN m breakaway: such a plant would make
+    every candidate infeasible, so the spec is refused, not run."""
+    doc = {**TUNE, "spread": {"friction.coulomb_torque_nm": 0.9}}
+    result = _run("tune", _write(tmp_path, "tune.toml", doc))
+    assert_one_sentence_error(result, "[spread]", "friction.breakaway_torque_nm", "coulomb_torque_nm")
+
+
 # ------------------------------------------------------------------ 10. data files
 
 

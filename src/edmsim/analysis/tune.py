@@ -117,11 +117,19 @@ class TuneSpec:
         validation = self.validation_candidates * plants if self.validation_duration_s is not None else 0
         check_run_count((self.generations + 1) * generation + validation, "the tune", fix)
         try:
-            self.candidate(self.start())
+            start = self.candidate(self.start())
         except ParameterError as err:
             raise ParameterError(
                 f"the start point (the base values, clipped into the [parameters] ranges) is refused: {err}"
             ) from None
+        for k, plant in enumerate(self.plants()):
+            try:
+                start.with_values(plant)
+            except ParameterError as err:
+                raise ParameterError(
+                    f"[spread] puts plant {k + 1} of {self.robust_samples} outside the parameter rules at the start "
+                    f"point (narrow it): {err}"
+                ) from None
 
     def start(self) -> np.ndarray:
         """The start point in search coordinates: the base values, clipped into the ranges."""
@@ -168,7 +176,7 @@ def check_validation_duration(base: SystemParams, experiment: str, duration_s: f
     rows = duration_s / interval
     if not (math.isfinite(rows) and duration_s > run_s and abs(rows - round(rows)) <= 1e-6 * rows and rows <= 1e7):
         raise ParameterError(
-            f"tune.validation_duration_s = {duration_s!r} is not allowed: it must be longer than "
+            f"tune.validation_duration_s = {duration_s!r:.80} is not allowed: it must be longer than "
             f"{duration_path(experiment)} = {run_s!r} and a whole multiple of solver.output_interval_s = {interval!r} "
             "(at most 10 million rows)."
         )
@@ -359,7 +367,7 @@ def tune(spec: TuneSpec, *, scheduler: str | None = None, progress: bool = False
             client = Client(scheduler, set_as_default=False, timeout=10)
         except (OSError, TimeoutError, ValueError) as err:
             raise ParameterError(
-                f"scheduler = {scheduler!r}: cannot connect to a Dask scheduler there ({err})."
+                f"scheduler = {scheduler!r:.80}: cannot connect to a Dask scheduler there ({err})."
             ) from None
     try:
         evaluate = _Evaluator(spec, _local_runner(spec) if client is None else _dask_runner(spec, client))
@@ -420,16 +428,16 @@ def _validate(spec: TuneSpec, evaluate: _Evaluator, ranked: pd.DataFrame) -> pd.
 # --- the spec file ------------------------------------------------------------------------------------
 def _number(name: str, value: Any, *, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ParameterError(f"{name} = {value!r} has the wrong type: expected a finite number.")
+        raise ParameterError(f"{name} = {value!r:.80} has the wrong type: expected a finite number.")
     if positive and value <= 0:
-        raise ParameterError(f"{name} = {value!r} is not allowed: it must be > 0.")
+        raise ParameterError(f"{name} = {value!r:.80} is not allowed: it must be > 0.")
     return float(value)
 
 
 def _integer(name: str, value: Any, minimum: int, maximum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
         raise ParameterError(
-            f"{name} = {value!r} is not allowed: it must be a whole number from {minimum} to {maximum}."
+            f"{name} = {value!r:.80} is not allowed: it must be a whole number from {minimum} to {maximum}."
         )
     return value
 
@@ -467,7 +475,7 @@ def _spec_model_and_base(name: str, table: dict[str, Any], root: Path | str) -> 
     ``preset`` or its ``config`` file (relative to ``root``), never both."""
     model = table.get("model", "nonlinear")
     if model not in ("linear", "nonlinear"):
-        raise ParameterError(f"{name}.model = {model!r} is not allowed: choose 'linear' or 'nonlinear'.")
+        raise ParameterError(f"{name}.model = {model!r:.80} is not allowed: choose 'linear' or 'nonlinear'.")
     return model, spec_start(name, table, Path(root))
 
 
@@ -478,7 +486,7 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
         unknown = set(doc) - {"tune", "objective", "parameters", "base", "spread"}
         if unknown:
             raise ParameterError(
-                f"unknown table {sorted(unknown)[0]!r}; allowed: tune, objective, parameters, base, spread."
+                f"unknown table {sorted(unknown)[0]!r:.80}; allowed: tune, objective, parameters, base, spread."
             )
         t = spec_table(doc, "tune", ("experiment", "model", "preset", "config", "controller", "generations",
                                      "population", "seed", "robust_samples", "robust", "max_tail_swing_m",
@@ -486,7 +494,7 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
         experiment = t.get("experiment", "edm")
         if experiment not in ("servo", "edm"):
             raise ParameterError(
-                f"tune.experiment = {experiment!r} is not allowed: choose 'servo' or 'edm' (a closed loop)."
+                f"tune.experiment = {experiment!r:.80} is not allowed: choose 'servo' or 'edm' (a closed loop)."
             )
         model, base = _spec_model_and_base("tune", t, root)
         if "controller" in t:
@@ -518,10 +526,10 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
                 )
             spread[path] = _number(f"spread.{path}", rel, positive=True)
             if spread[path] >= 1.0:
-                raise ParameterError(f"spread.{path} = {rel!r} is not allowed: a relative spread must be < 1.")
+                raise ParameterError(f"spread.{path} = {rel!r:.80} is not allowed: a relative spread must be < 1.")
         robust = t.get("robust", "mean")
         if robust not in ("mean", "worst"):
-            raise ParameterError(f"tune.robust = {robust!r} is not allowed: choose 'mean' or 'worst'.")
+            raise ParameterError(f"tune.robust = {robust!r:.80} is not allowed: choose 'mean' or 'worst'.")
         samples = _integer("tune.robust_samples", t.get("robust_samples", 8 if spread else 0), 0, 1000)
         if spread and not samples:
             raise ParameterError("tune.robust_samples = 0 is not allowed with a [spread]: give at least 1 sample.")

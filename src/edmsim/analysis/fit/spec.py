@@ -217,7 +217,7 @@ def _read_table(path: Path) -> pd.DataFrame:
     suffix = path.suffix.lower()
     if suffix not in (".csv", ".parquet"):
         raise ParameterError(
-            f"the trace table must be a .csv or .parquet file, not {path.suffix or 'a file without suffix'!r}."
+            f"the trace table must be a .csv or .parquet file, not {path.suffix or 'a file without suffix'!r:.80}."
         )
     with open_regular(path, "trace table") as file:
         if suffix == ".csv" and b"\0" in file.read(_SNIFF_BYTES):
@@ -237,7 +237,7 @@ def _numbers(table: pd.DataFrame, column: str, where: str) -> np.ndarray:
     if bad.any():
         row = int(np.argmax(bad))
         raise ParameterError(
-            f"{where}: column {column!r} holds {table[column].iloc[row]!r:.40} in row {row + 1}, which is not "
+            f"{where}: column {column!r:.80} holds {table[column].iloc[row]!r:.40} in row {row + 1}, which is not "
             "allowed: every cell must be a finite number (SI units)."
         )
     return values
@@ -266,7 +266,7 @@ def _check_scale(where: str, run: SystemParams, data: DataSet) -> None:
         if unit is not None and peak > PLAUSIBLE_REACH * reach[unit]:
             shown = unit.replace("_", "/")
             warnings.warn(
-                f"{where}: column {signal!r} reaches {peak:.3g} {shown}, more than {PLAUSIBLE_REACH:g} times the "
+                f"{where}: column {signal!r:.80} reaches {peak:.3g} {shown}, more than {PLAUSIBLE_REACH:g} times the "
                 f"{reach[unit]:.3g} {shown} the drive can reach at all here (no-load speed at {command:.3g} V): "
                 "is it in µm or mm instead of SI units?",
                 PlausibilityWarning,
@@ -284,18 +284,18 @@ def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
     experiment = entry.get("experiment", "servo")
     if experiment not in (*EXPERIMENTS, COMMAND):
         raise ParameterError(
-            f"{name}.experiment = {experiment!r} is unknown: choose one of "
+            f"{name}.experiment = {experiment!r:.80} is unknown: choose one of "
             f"{', '.join(map(repr, (*EXPERIMENTS, COMMAND)))}."
         )
     if not isinstance(entry["file"], str):
         raise ParameterError(
-            f"{name}.file = {entry['file']!r} has the wrong type: expected a path to a .csv or .parquet file."
+            f"{name}.file = {entry['file']!r:.80} has the wrong type: expected a path to a .csv or .parquet file."
         )
     path = root / entry["file"]
     try:
         table = _read_table(path)
     except ParameterError as err:
-        raise ParameterError(f"{name}.file = {entry['file']!r}: {err}") from None
+        raise ParameterError(f"{name}.file = {entry['file']!r:.80}: {err}") from None
     time_column = entry.get("time_column", "time_s")
     if not isinstance(time_column, str):
         raise ParameterError(f"{name}.time_column = {time_column!r:.80} has the wrong type: expected a column name.")
@@ -313,17 +313,17 @@ def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
     known = set(_signal_names(experiment, base.controller.kind))
     for s in signals:
         if s in (time_column, "time_s"):
-            raise ParameterError(f"{name}.signals: {s!r} is the time axis, not a signal to fit: leave it out.")
+            raise ParameterError(f"{name}.signals: {s!r:.80} is the time axis, not a signal to fit: leave it out.")
         if s not in known:
             raise ParameterError(
-                f"{name}.signals: {s!r} is not a signal of the {experiment!r} experiment; "
+                f"{name}.signals: {s!r:.80} is not a signal of the {experiment!r:.80} experiment; "
                 f"choose from {', '.join(sorted(known))}."
             )
     command_column = ("voltage_cmd_v",) if experiment == COMMAND else ()
     for column in (time_column, *signals, *command_column):
         if column not in table.columns:
             raise ParameterError(
-                f"{name}: {path.name} has no column {column!r}; it has {', '.join(map(str, table.columns))!s:.200}."
+                f"{name}: {path.name} has no column {column!r:.80}; it has {', '.join(map(str, table.columns))!s:.200}."
             )
     if len(table) < 2:
         raise ParameterError(f"{name}: {path.name} has {len(table)} rows, which is not allowed: at least 2.")
@@ -331,15 +331,15 @@ def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
     time = columns.pop(time_column)
     command = columns.pop("voltage_cmd_v") if command_column else None
     if np.any(np.diff(time) <= 0.0) or time[0] < 0.0:
-        raise ParameterError(f"{name}: column {time_column!r} of {path.name} must increase strictly from t >= 0.")
+        raise ParameterError(f"{name}: column {time_column!r:.80} of {path.name} must increase strictly from t >= 0.")
     if command is not None and (time[0] != 0.0 or not np.allclose(np.diff(time), time[1], rtol=1e-6, atol=0.0)):
         raise ParameterError(
-            f"{name}: column {time_column!r} of {path.name} must start at t = 0 and be evenly spaced for the "
+            f"{name}: column {time_column!r:.80} of {path.name} must start at t = 0 and be evenly spaced for the "
             "'command' experiment (the command is held from each row to the next)."
         )
     changes = entry.get("set", {})
     if not isinstance(changes, dict):
-        raise ParameterError(f"{name}.set = {changes!r} has the wrong type: expected a table of dotted paths.")
+        raise ParameterError(f"{name}.set = {changes!r:.80} has the wrong type: expected a table of dotted paths.")
     try:
         run = base.with_values(changes)
     except ParameterError as err:
@@ -353,7 +353,7 @@ def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
     sigma_entry = entry.get("sigma", {})
     if not isinstance(sigma_entry, dict) or set(sigma_entry) - set(signals):
         raise ParameterError(
-            f"{name}.sigma = {sigma_entry!r} is not allowed: give a noise level (SI) for some of its signals."
+            f"{name}.sigma = {sigma_entry!r:.80} is not allowed: give a noise level (SI) for some of its signals."
         )
     sigma = {
         s: (_number(f"{name}.sigma.{s}", sigma_entry[s], positive=True) if s in sigma_entry else None) for s in signals
@@ -385,7 +385,7 @@ def _target(k: int, entry: Any) -> Target:
     match = _EXPRESSION.match(value) if isinstance(value, str) else None
     if match is None:
         raise ParameterError(
-            f"{name}.value = {value!r} is not allowed: write EXPERIMENT.MODEL.METRIC, abs(...) of it, "
+            f"{name}.value = {value!r:.80} is not allowed: write EXPERIMENT.MODEL.METRIC, abs(...) of it, "
             "or a ratio of two, "
             "e.g. 'edm.nonlinear.time_to_level_s / edm.linear.time_to_level_s'."
         )
@@ -395,12 +395,12 @@ def _target(k: int, entry: Any) -> Target:
         if g[1] is None:
             continue
         if bool(g[0]) != bool(g[4]):
-            raise ParameterError(f"{name}.value = {value!r} has unbalanced parentheses.")
+            raise ParameterError(f"{name}.value = {value!r:.80} has unbalanced parentheses.")
         experiment, model, metric = g[1], g[2], g[3]
         spec = EXPERIMENTS.get(experiment)
         if spec is None:
             raise ParameterError(
-                f"{name}.value: experiment {experiment!r} is unknown; "
+                f"{name}.value: experiment {experiment!r:.80} is unknown; "
                 f"choose one of {', '.join(map(repr, EXPERIMENTS))}."
             )
         known = (*metric_names(spec.tracked_unit, spec.velocity_unit, level=spec.level is not None), *_EXTRA_METRICS)
@@ -417,10 +417,10 @@ def _target(k: int, entry: Any) -> Target:
             f"{name} needs 'low', 'high' or 'near' (each a number > 0; write a difference as a ratio)."
         )
     if "low" in bounds and "high" in bounds and bounds["low"] > bounds["high"]:
-        raise ParameterError(f"{name}: low = {bounds['low']!r} is not allowed above high = {bounds['high']!r}.")
+        raise ParameterError(f"{name}: low = {bounds['low']!r:.80} is not allowed above high = {bounds['high']!r:.80}.")
     claim = entry.get("claim", value)
     if not isinstance(claim, str):
-        raise ParameterError(f"{name}.claim = {claim!r} has the wrong type: expected a sentence.")
+        raise ParameterError(f"{name}.claim = {claim!r:.80} has the wrong type: expected a sentence.")
     return Target(
         value=value,
         terms=tuple(terms),
@@ -438,13 +438,13 @@ def _target(k: int, entry: Any) -> Target:
 def _groups(name: str, value: Any) -> tuple[str, ...]:
     names = [value] if isinstance(value, str) else value
     if not isinstance(names, list) or not names or not all(isinstance(g, str) and g for g in names):
-        raise ParameterError(f"{name} = {value!r} has the wrong type: expected a name or a list of names.")
+        raise ParameterError(f"{name} = {value!r:.80} has the wrong type: expected a name or a list of names.")
     return tuple(names)
 
 
 def _flag(name: str, value: Any) -> bool:
     if not isinstance(value, bool):
-        raise ParameterError(f"{name} = {value!r} has the wrong type: expected true or false.")
+        raise ParameterError(f"{name} = {value!r:.80} has the wrong type: expected true or false.")
     return value
 
 
