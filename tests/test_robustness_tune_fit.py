@@ -103,6 +103,10 @@ def test_a_wrong_typed_tune_spec_is_one_sentence(tmp_path: Path, change: dict[st
          ("data[0].signals", "each once")),
         ({"data": [{"file": "servo.csv", "signals": ["electrode_position_m"], "time_column": 5}]},
          ("data[0].time_column = 5", "column name")),
+        ({"data": 5}, ("data = 5", "[[data]] tables")),
+        ({"data": [5]}, ("data[0] = 5", "expected a table with 'file'")),
+        ({"data": [{"file": "servo.csv", "signal": ["electrode_position_m"]}]},
+         ("unknown key 'data[0].signal'", "signals")),
     ],
 )
 def test_a_wrong_typed_fit_spec_is_one_sentence(tmp_path: Path, change: dict[str, Any], words: tuple[str]) -> None:

@@ -378,7 +378,8 @@ def tune(spec: Path, out: Path, scheduler: str | None, progress: bool) -> None:
     """Tune a controller's parameters on the nonlinear plant from a TOML spec."""
     from .analysis.tune import run_tune
 
-    result = run_tune(spec, out, scheduler=scheduler, progress=progress)
+    _clean(out)
+    result = run_tune(spec, out, scheduler=scheduler, progress=progress)  # it refuses a folder of other parameters
     write_provenance(out, result.spec.base)
     validation = result.validation
     if validation is not None:
@@ -405,7 +406,8 @@ def fit(spec: Path, out: Path, progress: bool) -> None:
     """Estimate parameters from measured traces ([[data]]) or target metrics ([[target]]) in a TOML spec."""
     from .analysis.fit import run_fit, summary
 
-    result = run_fit(spec, out, progress=progress)
+    _clean(out)
+    result = run_fit(spec, out, progress=progress)  # it refuses a folder of other parameters
     write_provenance(out, result.spec.base)
     click.echo(summary(result, out))
 
@@ -432,6 +434,7 @@ def compare(
     from .analysis.compare import run_compare
 
     system, source = _load(config, preset)
+    _clean(out)
     run_compare(system, out, source, generations=generations, population=population, seeds=seeds, plants=plants,
                 seed=seed)
     write_provenance(out, system)

@@ -13,7 +13,7 @@ from .config import load_config
 from .params import ParameterError, SystemParams
 from .presets import get_preset
 
-__all__ = ["spec_table", "spec_start", "spec_base"]
+__all__ = ["spec_table", "spec_entry", "spec_start", "spec_base"]
 
 
 def spec_table(doc: Mapping[str, Any], name: str, allowed: Collection[str] | None = None) -> dict[str, Any]:
@@ -26,6 +26,21 @@ def spec_table(doc: Mapping[str, Any], name: str, allowed: Collection[str] | Non
         if allowed is not None and key not in allowed:
             raise ParameterError(f"unknown key '{name}.{key}': allowed keys in [{name}] are {', '.join(allowed)}.")
     return table
+
+
+def spec_entry(name: str, entry: Any, required: str, optional: Collection[str]) -> dict[str, Any]:
+    """One ``[[...]]`` entry ``name`` (``data[0]``): a table with the key ``required`` and
+    any of ``optional``, else one sentence."""
+    if not isinstance(entry, dict):
+        raise ParameterError(f"{name} = {entry!r:.80} has the wrong type: expected a table with {required!r}.")
+    for key in entry:
+        if key != required and key not in optional:
+            raise ParameterError(
+                f"unknown key '{name}.{key}': allowed keys in {name} are {', '.join((required, *optional))}."
+            )
+    if required not in entry:
+        raise ParameterError(f"{name} needs {required!r}.")
+    return entry
 
 
 def spec_start(name: str, table: Mapping[str, Any], root: Path) -> SystemParams:

@@ -40,7 +40,7 @@ from ...experiments import EXPERIMENTS, Model, experiment_spec
 from ...metrics import metric_names
 from ...parameter_info import PlausibilityWarning
 from ...params import ParameterError, SystemParams
-from ...spec_tables import spec_base, spec_table
+from ...spec_tables import spec_base, spec_entry, spec_table
 from ...sweep import MAX_CHUNK_SIZE, check_run_count
 from ..tune import Bound, _bound, _integer, _number, _spec_model_and_base, _value, generation_size, is_tunable
 
@@ -276,11 +276,7 @@ def _check_scale(where: str, run: SystemParams, data: DataSet) -> None:
 
 def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
     name = f"data[{k}]"
-    allowed = {"file", "experiment", "signals", "time_column", "sigma", "set"}
-    if not isinstance(entry, dict) or set(entry) - allowed or "file" not in entry:
-        raise ParameterError(
-            f"{name} must be a table with 'file' and the optional keys {', '.join(sorted(allowed - {'file'}))}."
-        )
+    entry = spec_entry(name, entry, "file", ("experiment", "signals", "time_column", "sigma", "set"))
     experiment = entry.get("experiment", "servo")
     if experiment not in (*EXPERIMENTS, COMMAND):
         raise ParameterError(
@@ -376,11 +372,8 @@ def _signal_names(experiment: str, controller: str) -> tuple[str, ...]:
 
 def _target(k: int, entry: Any) -> Target:
     name = f"target[{k}]"
-    allowed = {"value", "claim", "low", "high", "near", "tolerance", "weight", "group", "constraint"}
-    if not isinstance(entry, dict) or set(entry) - allowed or "value" not in entry:
-        raise ParameterError(
-            f"{name} must be a table with 'value' and the optional keys {', '.join(sorted(allowed - {'value'}))}."
-        )
+    entry = spec_entry(name, entry, "value", ("claim", "low", "high", "near", "tolerance", "weight", "group",
+                                              "constraint"))
     value = entry["value"]
     match = _EXPRESSION.match(value) if isinstance(value, str) else None
     if match is None:
@@ -521,7 +514,7 @@ def _level(value: Any) -> float:
 def _tables(name: str, doc: dict[str, Any]) -> list[Any]:
     entries = doc[name]
     if not isinstance(entries, list) or not entries:
-        raise ParameterError(f"{name} must be one or more [[{name}]] tables.")
+        raise ParameterError(f"{name} = {entries!r:.80} has the wrong type: expected one or more [[{name}]] tables.")
     return entries
 
 
