@@ -79,8 +79,8 @@ def _tuned(fmu: str, fmi: int, stop_s: float, step_s: float, start: dict[str, fl
 
 if __name__ == "__main__":
     print(json.dumps(main(sys.argv[1:])), flush=True)
-    # The pythonfmu and pythonfmu3 wrappers corrupt the C heap of a Python host: the process
-    # aborts at exit ("corrupted double-linked list", in libgfortran's exit handler), after the
-    # FMU's work is done, in most FMI 2 runs and about one FMI 3 run in ten (docs/fmu.md,
-    # "Limits"). Ending here keeps that known defect out of what these tests judge.
+    # pythonfmu3's wrapper can corrupt a Python host's C heap: the process may then abort at
+    # exit ("corrupted double-linked list", in libgfortran's exit handler), after the FMU's
+    # work is done (docs/fmu.md, "Limits"). Ending here keeps that known defect, which these
+    # tests do not judge, from failing them at random.
     os._exit(0)

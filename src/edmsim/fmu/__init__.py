@@ -316,10 +316,11 @@ def _script(identifier: str, fmi: int) -> str:
         return (f'"""edmsim FMU (FMI 2.0), written by edmsim export-fmu."""\n'
                 f"from pythonfmu import Fmi2Slave\n\nfrom edmsim.fmu.slaves import Fmi2Adapter, pin_module_dict\n\n"
                 f"pin_module_dict(globals())  # the wrapper releases this dict once per instance\n\n\n"
-                f"class {identifier}(Fmi2Adapter, Fmi2Slave):\n    pass\n")
+                f"class {identifier}(Fmi2Adapter, Fmi2Slave):\n    script_namespace = globals()\n")
     return (f'"""edmsim FMU (FMI 3.0), written by edmsim export-fmu."""\n'
-            f"from pythonfmu3 import Fmi3Slave\n\nfrom edmsim.fmu.slaves import Fmi3Adapter\n\n\n"
-            f"class {identifier}(Fmi3Adapter, Fmi3Slave):\n    pass\n")
+            f"from pythonfmu3 import Fmi3Slave\n\nfrom edmsim.fmu.slaves import Fmi3Adapter, pin_module_dict\n\n"
+            f"pin_module_dict(globals())  # the wrapper releases this dict once per instance\n\n\n"
+            f"class {identifier}(Fmi3Adapter, Fmi3Slave):\n    script_namespace = globals()\n")
 
 
 def export_fmu(params: SystemParams, experiment: str, out: str | Path, *, fmi: int = 2) -> Path:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import ctypes
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement
@@ -45,16 +44,17 @@ def _description(model: FmuModel) -> str:
 
 
 def pin_module_dict(namespace: dict[str, Any]) -> None:
-    """Take one more reference to ``namespace``, the dict of an FMI 2 script's module.
+    """Take one more reference to ``namespace``, the dict of an FMU script's module.
 
     pythonfmu 0.7's wrapper, on each instantiation, looks up the slave class through
     ``PyModule_GetDict`` (a borrowed reference) and then releases that dict as if it owned
     it. The dict of a script with no functions of its own, like the one edmsim writes, has
     one reference, so the first instance freed it. fmpy's second instance of one FMU then
-    failed ("module has no attribute 'edmsim_edm'"), and a host process aborted at exit
-    ("corrupted double-linked list"). The script pins its dict once when it is imported (for
-    the first instance), and each instance pins it again for the next one; at build time
-    this keeps a reference too many, which costs nothing."""
+    failed ("module has no attribute 'edmsim_edm'"). The script pins its dict once when it is
+    imported (for the first instance), and each instance pins it again for the next one; at
+    build time this keeps a reference too many, which costs nothing. The FMI 3 script does
+    the same: with the pins, a Python host aborted at exit far less often (docs/fmu.md).
+    """
     ctypes.pythonapi.Py_IncRef(ctypes.py_object(namespace))
 
 
@@ -72,6 +72,8 @@ class _Adapter:
     FMI 2 through ``pythonfmu`` can only report ``fmi2Discard``)."""
 
     model: FmuModel
+    script_namespace: dict[str, Any]
+    """The FMU script's module dict (the script sets it: ``script_namespace = globals()``)."""
     _failure: str | None = None
 
     def _fail(self, err: BaseException) -> None:
@@ -143,7 +145,7 @@ class Fmi2Adapter(_Adapter):
         from pythonfmu.default_experiment import DefaultExperiment
 
         super().__init__(**kwargs)
-        pin_module_dict(sys.modules[type(self).__module__].__dict__)  # for the next instance
+        pin_module_dict(self.script_namespace)  # for the next instance
         model = _load(getattr(self, "resources", None))
         self.model = model
         self.description = _description(model)
@@ -212,6 +214,7 @@ class Fmi3Adapter(_Adapter):
         from pythonfmu3.unit import Unit
 
         super().__init__(**kwargs)
+        pin_module_dict(self.script_namespace)  # for the next instance
         model = _load(getattr(self, "resources", None))
         self.model = model
         self.description = _description(model)
