@@ -1,5 +1,5 @@
 """The ``edmsim`` command line: ``params``, ``simulate``, ``reproduce``, ``sweep``, ``tune``,
-``fit``, ``compare``, ``app``, ``pulse``, ``machine`` and ``cache``.
+``fit``, ``compare``, ``benchmark``, ``app``, ``pulse``, ``machine`` and ``cache``.
 
 Every bad input (unknown preset, bad config file, unknown experiment or model) ends in one
 sentence on stderr, ``Error: ...``, and a non-zero exit status, never a traceback.
@@ -436,6 +436,47 @@ def compare(
                 seed=seed)
     write_provenance(out, system)
     click.echo(f"Wrote compare.md, compare.json, compare_servo.png, compare_edm.png and tuned/*.toml to {out}.")
+
+
+@main.command()
+@_source_options
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("benchmark"), show_default=True,
+              help="Output directory.")
+@click.option("--seeds", type=click.IntRange(3, 10000), default=40, show_default=True,
+              help="Units every controller machines: pulse seeds SEED .. SEED+N-1, each on its own perturbed plant.")
+@click.option("--duration", type=click.FloatRange(0.0, min_open=True), default=2.0, show_default=True,
+              metavar="SECONDS", help="Machining measured in each unit's run (after a 0.2 s approach).")
+@click.option("--generations", type=click.IntRange(1, 1000), default=10, show_default=True,
+              help="Tuning generations per controller.")
+@click.option("--population", type=click.IntRange(2, 100), default=5, show_default=True,
+              help="Candidates per tuned parameter and generation.")
+@click.option("--tuning-seeds", type=click.IntRange(1, 100), default=4, show_default=True,
+              help="Pulse seeds every tuning candidate machines (after the units' seeds).")
+@click.option("--tuning-duration", type=click.FloatRange(0.0, min_open=True), default=0.5, show_default=True,
+              metavar="SECONDS", help="Machining measured in each tuning run.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True,
+              help="First pulse seed, and the seed of the plants and of the tuning.")
+@click.option("--workers", type=click.IntRange(1, 1024), default=None,
+              help="Processes to spread the runs over  [default: the cores this process may use].")
+@click.option("--scheduler", default=None, metavar="ADDRESS", help="Run on the Dask cluster at this scheduler.")
+def benchmark(
+    config: Path | None, preset: str | None, out: Path, seeds: int, duration: float, generations: int,
+    population: int, tuning_seeds: int, tuning_duration: float, seed: int, workers: int | None,
+    scheduler: str | None,
+) -> None:
+    """Tune every controller kind for MRR on the pulse-level process with one budget, machine with each over many
+    seeds and perturbed plants, and test every machining measure against the PID."""
+    from .analysis.benchmark import run_benchmark
+
+    system, source = _load(config, preset)
+    _clean(out)
+    check_folder(out, system)
+    bench = run_benchmark(system, out, source, workers=workers, scheduler=scheduler, seeds=seeds, seed=seed,
+                          duration_s=duration, generations=generations, population=population,
+                          tuning_seeds=tuning_seeds, tuning_duration_s=tuning_duration)
+    write_provenance(out, system)
+    click.echo(f"{len(bench.units)} units x {len(bench.runs)} controllers, {duration:g} s of machining each.")
+    click.echo(f"Wrote benchmark.md, benchmark.json, benchmark_runs.csv, benchmark.png and tuned/*.toml to {out}.")
 
 
 @main.command()

@@ -86,7 +86,8 @@ from .tune import OBJECTIVES, PENALTY, Bound, TuneSpec, duration_path, tune, vio
 __all__ = [
     "ALPHA", "CONTENDERS", "HORIZON_S", "OUTPUT_INTERVAL_S", "PLANT_SCATTER", "VALIDATION_CANDIDATES", "Contender",
     "Entry", "PairedTest", "Ranking", "Scatter", "Tuned", "compare_controllers", "control_costs", "evaluate",
-    "paired_tests", "perturbed_plants", "rank", "reference_metrics", "run_compare", "tune_contender",
+    "paired_tests", "perturbed_plants", "rank", "reference_metrics", "run_compare", "signed_rank_holm",
+    "tune_contender",
 ]
 
 _GAINS = (
@@ -163,16 +164,20 @@ tolerance and the amplifier's drop; the controllers' command limit follows it, a
 configured for its amplifier would). Each factor independent and uniform."""
 
 
-def perturbed_plants(base: SystemParams, count: int, seed: int) -> list[dict[str, float]]:
-    """``count`` perturbed plants (changed plant values, :data:`PLANT_SCATTER`), the same for
-    a given ``seed``; the breakaway torque is kept at or above the Coulomb torque."""
+def perturbed_plants(
+    base: SystemParams, count: int, seed: int, scatter: Sequence[Scatter] = PLANT_SCATTER
+) -> list[dict[str, float]]:
+    """``count`` perturbed plants (changed plant values, ``scatter``: by default
+    :data:`PLANT_SCATTER`), the same for a given ``seed``; the breakaway torque is kept at or
+    above the Coulomb torque."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
-    values = {s.path: float(getattr(getattr(base, s.path.split(".")[0]), s.path.split(".")[1])) for s in PLANT_SCATTER}
+    values = {s.path: float(getattr(getattr(base, s.path.split(".")[0]), s.path.split(".")[1])) for s in scatter}
     plants = []
     for _ in range(count):
-        plant = {s.path: values[s.path] * rng.uniform(s.low, s.high) for s in PLANT_SCATTER}
-        plant["friction.breakaway_torque_nm"] = max(plant["friction.breakaway_torque_nm"],
-                                                    plant["friction.coulomb_torque_nm"])
+        plant = {s.path: values[s.path] * rng.uniform(s.low, s.high) for s in scatter}
+        if "friction.breakaway_torque_nm" in plant and "friction.coulomb_torque_nm" in plant:
+            plant["friction.breakaway_torque_nm"] = max(plant["friction.breakaway_torque_nm"],
+                                                        plant["friction.coulomb_torque_nm"])
         plants.append(plant)
     return plants
 
@@ -357,19 +362,28 @@ def paired_tests(costs: Mapping[str, np.ndarray], best: str, *, alpha: float = A
     """Each label's per-plant ``costs`` against ``best``'s: the two-sided Wilcoxon
     signed-rank test (zero differences dropped; all zero: p = 1), Holm-corrected over the
     labels (``statsmodels``' ``multipletests``)."""
-    from scipy.stats import wilcoxon
-    from statsmodels.stats.multitest import multipletests  # type: ignore[import-untyped]
-
     others = [label for label in costs if label != best]
     if not others:
         return {}
     differences = [np.asarray(costs[label], dtype=float) - np.asarray(costs[best], dtype=float) for label in others]
+    return {
+        label: PairedTest(p, q, r, int(np.sum(d > 0)), int(np.sum(d < 0)), len(d))
+        for label, d, (p, q, r) in zip(others, differences, signed_rank_holm(differences, alpha=alpha), strict=True)
+    }
+
+
+def signed_rank_holm(differences: Sequence[np.ndarray], *, alpha: float = ALPHA) -> list[tuple[float, float, bool]]:
+    """For each array of paired differences: the two-sided Wilcoxon signed-rank p-value
+    (zero differences dropped; all zero: p = 1), its Holm-corrected value over all the arrays
+    (``statsmodels``' ``multipletests``) and whether it is significant at ``alpha``."""
+    from scipy.stats import wilcoxon
+    from statsmodels.stats.multitest import multipletests  # type: ignore[import-untyped]
+
+    if not differences:
+        return []
     raw = [1.0 if not np.any(d) else float(wilcoxon(d).pvalue) for d in differences]
     reject, holm, _, _ = multipletests(raw, alpha=alpha, method="holm")
-    return {
-        label: PairedTest(p, float(q), bool(r), int(np.sum(d > 0)), int(np.sum(d < 0)), len(d))
-        for label, d, p, q, r in zip(others, differences, raw, holm, reject, strict=True)
-    }
+    return [(p, float(q), bool(r)) for p, q, r in zip(raw, holm, reject, strict=True)]
 
 
 def compare_controllers(
