@@ -165,6 +165,16 @@ def test_the_process_pool_gives_the_runs_of_one_process(preset: SystemParams) ->
         assert pool(variants, 0.06, "pool") == here(variants, 0.06, "here")
 
 
+def test_a_dask_cluster_gives_the_runs_of_one_process(preset: SystemParams) -> None:
+    from distributed import LocalCluster
+
+    variants = [preset.with_values({**_PULSE, "experiment.edm_duration_s": 0.12, "pulse.seed": s}) for s in (1, 2)]
+    with (LocalCluster(n_workers=1, threads_per_worker=2, processes=False, host="127.0.0.1",
+                       dashboard_address=None) as cluster,
+          runner(scheduler=cluster.scheduler_address, progress=False) as dask, runner(1, progress=False) as here):
+        assert dask(variants, 0.06, "dask") == here(variants, 0.06, "here")
+
+
 def test_too_few_seeds_is_one_sentence(preset: SystemParams) -> None:
     with runner(1, progress=False) as run, pytest.raises(ParameterError, match="seeds = 2 is not allowed"):
         benchmark(preset, run, seeds=2)

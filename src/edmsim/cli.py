@@ -446,13 +446,13 @@ def compare(
               help="Units every controller machines: pulse seeds SEED .. SEED+N-1, each on its own perturbed plant.")
 @click.option("--duration", type=click.FloatRange(0.0, min_open=True), default=2.0, show_default=True,
               metavar="SECONDS", help="Machining measured in each unit's run (after a 0.2 s approach).")
-@click.option("--generations", type=click.IntRange(1, 1000), default=10, show_default=True,
+@click.option("--generations", type=click.IntRange(1, 1000), default=8, show_default=True,
               help="Tuning generations per controller.")
 @click.option("--population", type=click.IntRange(2, 100), default=5, show_default=True,
               help="Candidates per tuned parameter and generation.")
-@click.option("--tuning-seeds", type=click.IntRange(1, 100), default=4, show_default=True,
-              help="Pulse seeds every tuning candidate machines (after the units' seeds).")
-@click.option("--tuning-duration", type=click.FloatRange(0.0, min_open=True), default=0.5, show_default=True,
+@click.option("--tuning-seeds", type=click.IntRange(1, 100), default=2, show_default=True,
+              help="Tuning units every candidate machines: pulse seeds after the units', each its own plant.")
+@click.option("--tuning-duration", type=click.FloatRange(0.0, min_open=True), default=2.0, show_default=True,
               metavar="SECONDS", help="Machining measured in each tuning run.")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True,
               help="First pulse seed, and the seed of the plants and of the tuning.")

@@ -4,16 +4,19 @@ Where ``edmsim compare`` judges step responses of the averaged process (ITAE, se
 no touch), this asks what an EDM process engineer asks of a gap controller: how much metal
 it removes, and at what cost in short circuits, arcs and wear on the drive.
 
-1. **Baseline.** The preset's PID, untuned, machines on the nominal plant with the
-   ``tuning_seeds`` pulse seeds; the mean of its short-circuit ratio is the bound.
+1. **Baseline.** The preset's PID, untuned, machines the ``tuning_seeds`` tuning units (a
+   pulse seed and a perturbed plant each, as below, the plants drawn from ``seed + 1``); the
+   mean of its short-circuit ratio is the bound.
 2. **Tuning.** Every controller kind of :data:`CONTENDERS` is tuned with the same budget
    (``generations`` of ``population`` candidates per tuned parameter, SciPy's differential
    evolution through :func:`~edmsim.analysis.tune.evolve`, its preset start in the first
-   generation) on the nominal plant, with the same tuning seeds (common random numbers: two
-   candidates differ by their gains, not by their luck). Objective: the largest mean MRR
-   with a mean short-circuit ratio no higher than the baseline's; the cost of a candidate is
-   minus its MRR over the baseline's (the preset PID costs -1), and one that shorts more or
-   whose run fails costs :data:`~edmsim.analysis.tune.PENALTY`, above any feasible one.
+   generation) on the same tuning units (common random numbers: two candidates differ by
+   their gains, not by their luck), over ``tuning_duration_s`` (by default the evaluation's
+   2 s: a slow controller's gap still drifts after 0.5 s, and its shorts with it). Objective:
+   the largest mean MRR with a mean short-circuit ratio no higher than the baseline's; the
+   cost of a candidate is minus its MRR over the baseline's (the preset PID costs -1), and
+   one that shorts more or whose run fails costs :data:`~edmsim.analysis.tune.PENALTY`,
+   above any feasible one.
 3. **Evaluation.** The preset PID and every tuned set machine ``seeds`` units; unit ``k`` has
    its own pulse seed (``seed + k``; the tuning seeds follow them, so the two never meet) and
    its own plant (:data:`MACHINING_SCATTER`: friction ±30 %, backlash 1-3 times, drawn from
@@ -62,7 +65,7 @@ from .tune import PENALTY, Bound, evolve
 
 __all__ = [
     "ALPHA", "BASELINE", "CONTENDERS", "DURATION_S", "LEAD_IN_S", "MACHINING_SCATTER", "MEASURES", "REFERENCE",
-    "TUNING_DURATION_S", "Benchmark", "Difference", "Measure", "Runner", "TunedKind", "benchmark",
+    "Benchmark", "Difference", "Measure", "Runner", "TunedKind", "benchmark",
     "confidence_ellipse", "machining_measures", "plot_benchmark", "run_benchmark", "runner", "tune_kind", "verdict",
 ]
 
@@ -71,8 +74,6 @@ DURATION_S = 2.0
 LEAD_IN_S = 0.2
 """The approach before the measurement: the preset PID's first discharge comes at 28 ms from
 the 280 µm start, so every controller that approaches at all is machining well before this."""
-TUNING_DURATION_S = 0.5
-"""The machining measured in each tuning run (after the lead-in): a quarter of the evaluation's."""
 ALPHA = 0.05
 """The family-wise significance level of the tests against the PID."""
 BASELINE = "PID (lee2016 preset, untuned)"
@@ -290,11 +291,13 @@ def _mean_over_seeds(rows: Sequence[Mapping[str, Any]]) -> tuple[float, float, b
 
 
 def tune_kind(
-    contender: Contender, base: SystemParams, run: Runner, *, seeds: Sequence[int], bound_short_ratio: float,
-    baseline_mrr_mm3_per_min: float, start_s: float, generations: int, population: int, seed: int,
+    contender: Contender, base: SystemParams, run: Runner, *, units: Sequence[Mapping[str, float]],
+    bound_short_ratio: float, baseline_mrr_mm3_per_min: float, start_s: float, generations: int, population: int,
+    seed: int,
 ) -> TunedKind:
-    """Tune ``contender`` on ``base`` (nominal plant, the tuning horizon): the largest mean
-    MRR over ``seeds`` with a mean short ratio at most ``bound_short_ratio``."""
+    """Tune ``contender`` on ``base`` (the tuning horizon): the largest mean MRR over the
+    tuning ``units`` (each a pulse seed and plant values) with a mean short ratio at most
+    ``bound_short_ratio``."""
     bounds = contender.bounds
     start_values = {b.path: min(max(_value(_with_kind(base, contender.kind), b.path), b.low), b.high) for b in bounds}
     start_params = _with_kind(base, contender.kind).with_values(start_values)
@@ -311,11 +314,11 @@ def tune_kind(
     def evaluate(x_columns: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(np.asarray(x_columns).T)
         values = [candidate(xi) for xi in x]
-        variants = [start_params.with_values({**v, "pulse.seed": s}) for v in values for s in seeds]
+        variants = [start_params.with_values({**v, **unit}) for v in values for unit in units]
         rows = run(variants, start_s, f"tune {contender.label}")
         costs = np.empty(len(x))
         for k, v in enumerate(values):
-            mrr, short, ok = _mean_over_seeds(rows[k * len(seeds) : (k + 1) * len(seeds)])
+            mrr, short, ok = _mean_over_seeds(rows[k * len(units) : (k + 1) * len(units)])
             feasible = ok and short <= bound_short_ratio
             costs[k] = -mrr / baseline_mrr_mm3_per_min if feasible else PENALTY
             history.append({"cost": float(costs[k]), "feasible": feasible, "mrr_mm3_per_min": mrr,
@@ -413,7 +416,7 @@ def _statistics(
 
 def benchmark(
     base: SystemParams, run: Runner, *, seeds: int = 40, seed: int = 0, duration_s: float = DURATION_S,
-    tuning_seeds: int = 4, tuning_duration_s: float = TUNING_DURATION_S, generations: int = 10, population: int = 5,
+    tuning_seeds: int = 2, tuning_duration_s: float = DURATION_S, generations: int = 8, population: int = 5,
     lead_in_s: float = LEAD_IN_S, contenders: Sequence[Contender] = CONTENDERS, alpha: float = ALPHA,
 ) -> Benchmark:
     """Tune every contender for machining, then machine ``seeds`` units (a pulse seed and a
@@ -434,15 +437,17 @@ def benchmark(
     preset_pid = _with_kind(pulse, "pid") if pulse.controller.kind != "pid" else pulse
     eval_seeds = list(range(seed, seed + seeds))
     tune_seeds = list(range(seed + seeds, seed + seeds + tuning_seeds))
+    tuning_plants = perturbed_plants(pulse, tuning_seeds, seed + 1, MACHINING_SCATTER)
+    tuning_units = [{"pulse.seed": s, **plant} for s, plant in zip(tune_seeds, tuning_plants, strict=True)]
     tuning = _horizon(preset_pid, tuning_duration_s, lead_in_s)
-    baseline_rows = run([tuning.with_values({"pulse.seed": s}) for s in tune_seeds], lead_in_s, "baseline")
+    baseline_rows = run([tuning.with_values(unit) for unit in tuning_units], lead_in_s, "baseline")
     baseline_mrr, bound, ok = _mean_over_seeds(baseline_rows)
     if not ok:
         raise SimulationError(f"the baseline (the preset PID) failed to machine: {baseline_rows[0]['status']}.")
     tuned: dict[str, TunedKind | None] = {BASELINE: None}
     for k, c in enumerate(contenders):
         tuned[c.label] = tune_kind(
-            c, _horizon(_with_kind(pulse, c.kind), tuning_duration_s, lead_in_s), run, seeds=tune_seeds,
+            c, _horizon(_with_kind(pulse, c.kind), tuning_duration_s, lead_in_s), run, units=tuning_units,
             bound_short_ratio=bound, baseline_mrr_mm3_per_min=baseline_mrr, start_s=lead_in_s,
             generations=generations, population=population, seed=seed + k,
         )
@@ -463,7 +468,8 @@ def benchmark(
                               "intervals (each run's status is in the runs).")
     intervals, differences = _statistics(runs, units, alpha)
     settings = {
-        "seeds": eval_seeds, "plant_seed": seed, "tuning_seeds": tune_seeds, "duration_s": duration_s,
+        "seeds": eval_seeds, "plant_seed": seed, "tuning_seeds": tune_seeds, "tuning_plant_seed": seed + 1,
+        "tuning_plants": tuning_plants, "duration_s": duration_s,
         "lead_in_s": lead_in_s, "tuning_duration_s": tuning_duration_s, "generations": generations,
         "population": population, "alpha": alpha, "output_interval_s": pulse.pulse.window_s,
         "tuning_de_seeds": {c.label: seed + k for k, c in enumerate(contenders)},
@@ -652,7 +658,8 @@ def run_benchmark(
         "",
         f"Parameters: {source}, `process.model = \"pulse\"`. Every controller kind is tuned with the same budget "
         f"({_plural(s['generations'], 'generation')} of {s['population']} candidates per tuned parameter, differential "
-        f"evolution from its preset) on the nominal plant, over pulse seeds {_seed_range(s['tuning_seeds'])} and "
+        f"evolution from its preset) on {len(s['tuning_seeds'])} tuning units (pulse seeds "
+        f"{_seed_range(s['tuning_seeds'])}, plants drawn as below from seed {s['tuning_plant_seed']}) with "
         f"{s['tuning_duration_s']:g} s of machining after a {s['lead_in_s']:g} s approach: the largest mean MRR with "
         f"a mean short-circuit ratio no higher than the untuned preset PID's there "
         f"({100 * bench.bound_short_ratio:.3f} %, at {bench.baseline_mrr_mm3_per_min:.3f} mm³/min).",
