@@ -169,8 +169,7 @@ def test_a_dask_cluster_gives_the_runs_of_one_process(preset: SystemParams) -> N
     from distributed import LocalCluster
 
     variants = [preset.with_values({**_PULSE, "experiment.edm_duration_s": 0.12, "pulse.seed": s}) for s in (1, 2)]
-    with (LocalCluster(n_workers=1, threads_per_worker=2, processes=False, host="127.0.0.1",
-                       dashboard_address=None) as cluster,
+    with (LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster,
           runner(scheduler=cluster.scheduler_address, progress=False) as dask, runner(1, progress=False) as here):
         assert dask(variants, 0.06, "dask") == here(variants, 0.06, "here")
 
@@ -217,3 +216,16 @@ def test_a_tiny_benchmark_records_its_seeds_and_plants_and_every_mean_lies_in_it
     assert "## Verdict" in text and "its own pulse seed (10-13)" in text and "drawn from seed 10" in text
     assert (tmp_path / "benchmark.png").stat().st_size > 10_000
     assert (tmp_path / "tuned" / "self_tuning.toml").is_file()
+
+
+def test_the_command_writes_every_output_with_its_options_in_benchmark_json(tmp_path: Path) -> None:
+    out = tmp_path / "bench"
+    result = CliRunner().invoke(main, ["benchmark", "--out", str(out), "--seeds", "3", "--duration", "0.1",
+                                       "--generations", "1", "--population", "2", "--tuning-seeds", "1",
+                                       "--tuning-duration", "0.05", "--seed", "7", "--workers", "1"])
+    assert result.exit_code == 0, result.output
+    settings = json.loads((out / "benchmark.json").read_text(encoding="utf-8"))["settings"]
+    assert (settings["seeds"], settings["tuning_seeds"], settings["duration_s"], settings["tuning_duration_s"]) == (
+        [7, 8, 9], [10], 0.1, 0.05)
+    for name in ("benchmark.md", "benchmark.png", "benchmark_runs.csv", "params.toml", "provenance.json"):
+        assert (out / name).is_file(), name

@@ -256,7 +256,7 @@ def runner(workers: int | None = None, scheduler: str | None = None, *, progress
 @dataclass(frozen=True)
 class TunedKind:
     """A controller kind tuned for machining: its set, its values, its tuning cost (minus
-    its mean MRR over the baseline's on the tuning seeds), its mean MRR and short ratio
+    its mean MRR over the baseline's on the tuning units), its mean MRR and short ratio
     there, the evaluations it took, and whether the tuned set meets the bound (a start that
     shorts more than the baseline, with no better candidate, does not)."""
 
@@ -570,7 +570,7 @@ def _tuning_lines(bench: Benchmark) -> list[str]:
         values = ", ".join(f"`{k.split('.')[1]}` = {v:.4g}" for k, v in t.values.items())
         state = ("meets the bound" if t.feasible else "**no candidate met the bound: its preset, which shorts "
                  "more than the baseline**")
-        lines.append(f"* {label}: {values}; on the tuning seeds {t.mrr_mm3_per_min:.3f} mm³/min at "
+        lines.append(f"* {label}: {values}; on the tuning units {t.mrr_mm3_per_min:.3f} mm³/min at "
                      f"{100 * t.short_ratio:.3f} % shorts ({t.evaluations} candidates; {state}).")
     return lines
 
@@ -590,7 +590,7 @@ def plot_benchmark(bench: Benchmark) -> Any:
         ax.plot(boundary[:, 0], boundary[:, 1], color=colour, lw=1.4)
         ax.plot(*mean, "o", color=colour, ms=6, label=label)
     ax.axvline(100.0 * bench.bound_short_ratio, color="0.4", ls=":", lw=1.0,
-               label="tuning bound (preset PID, tuning seeds)")
+               label="tuning bound (preset PID, tuning units)")
     s = bench.settings
     ax.set_xlabel("short-circuit ratio (% of pulses)")
     ax.set_ylabel("MRR (mm³/min)")
