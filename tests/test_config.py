@@ -108,6 +108,9 @@ def test_empty_file_is_the_preset(preset: SystemParams, tmp_path: Path) -> None:
         ("motor = 3\n", ["motor", "3", "table"]),
         ("preset = 3\n", ["preset", "3"]),
         ('preset = "lee2099"\n', ["lee2099", "lee2016"]),
+        ("[controller]\nkp = 1e5\n", ["unknown key 'controller.kp'", "did you mean 'kp_v_per_m'"]),
+        ("[controller]\nboundary_layer_m_per_s = 2e-3\n",
+         ["unknown key 'controller.boundary_layer_m_per_s'", "belongs to kind = 'sliding_mode'"]),
     ],
     ids=[
         "unknown-section",
@@ -125,6 +128,8 @@ def test_empty_file_is_the_preset(preset: SystemParams, tmp_path: Path) -> None:
         "section-not-a-table",
         "preset-not-a-string",
         "unknown-preset",
+        "unit-left-out",
+        "another-kinds-key",
     ],
 )
 def test_bad_config_gives_one_sentence_naming_the_field(

@@ -12,6 +12,7 @@ from numpy.polynomial import polynomial as P
 import edmsim
 from edmsim import EXPERIMENTS, ParameterError, SimulationError, SystemParams, lee2016, simulate
 from edmsim.components.controllers import CONTROLLERS, controller_label
+from edmsim.plotting import plot_tracked
 from edmsim.experiments import ideal_open_loop_speed_rad_s, system_for
 
 MODELS = ("linear", "nonlinear")
@@ -244,3 +245,15 @@ def test_titles_name_the_runs_controller_and_start_not_the_papers(kind: str) -> 
         f"Complete EDM system ({label} on the gap voltage), gap from 150 µm to the reference gap"
     )
     assert "PID" not in EXPERIMENTS["servo"].title() and "µm" not in EXPERIMENTS["edm"].title()
+
+
+def test_a_plots_title_is_its_runs_title_and_a_comparisons_the_plain_one() -> None:
+    """``result.plot()`` is titled with the run's own title (it printed the bound method's
+    repr, 1 330 characters); a plot of two controllers names neither."""
+    params = edmsim.lee2016().with_values({"experiment.servo_duration_s": 0.02})
+    sliding = params.with_values({"controller.kind": "sliding_mode"})
+    run = simulate(sliding, "servo")
+    title = run.plot().axes[0].get_title()
+    assert title.splitlines()[0] == EXPERIMENTS["servo"].title(sliding) and "bound method" not in title
+    both = plot_tracked([simulate(params, "servo"), run])
+    assert both.get_title().splitlines()[0] == EXPERIMENTS["servo"].title()

@@ -27,6 +27,7 @@ from edmsim.analysis.fit import (
     simulate_data_set,
     target_report,
 )
+from edmsim.analysis.fit.output import summary
 from edmsim.batch import simulate_batch
 from edmsim.cli import main
 
@@ -570,6 +571,12 @@ def test_max_evaluations_counts_every_simulation_of_the_fit(traces: Path, monkey
     assert len(calls) == 2 * fit.evaluations and fit.evaluations <= 300
     assert fit.budget_exhausted is not None
     assert any("ran out during" in w and "fit.max_evaluations = 300" in w for w in fit.warnings)
+    unprofiled = [p for p, interval in fit.intervals.items() if interval is None]
+    assert unprofiled  # the budget ran out before some profile
+    printed = summary(fit, Path("out")).splitlines()
+    for path in unprofiled:  # no profile, no verdict: not "not identifiable from these data"
+        line = next(x for x in printed if x.strip().startswith(f"{path} ="))
+        assert "not known: no profile (budget)" in line and "not identifiable" not in line
     with pytest.raises(ParameterError, match=r"fit.max_evaluations = 17 is too small"):
         fit_traces(parse_fit_spec({**doc, "fit": {"max_evaluations": 17}}, root=traces))
 

@@ -103,6 +103,11 @@ def parse_config(doc: dict[str, Any], source: str = "config") -> SystemParams:
                 kind = values.get("kind") if section == "controller" else None
                 which = f" with kind = {kind!r}" if kind is not None else ""
                 hint = " (a new kind starts from its own defaults: remove the other kind's keys)" if which else ""
+                from .components.controllers import CONTROLLERS
+
+                owners = [k for k, module in CONTROLLERS.items() if section == "controller"
+                          and key in {f.name for f in dataclasses.fields(module.Params)}]
+                hint += f" ('{key}' belongs to kind = {owners[0]!r})" if owners else ""
                 raise ParameterError(
                     f"{source}: unknown key '{section}.{key}'{_did_you_mean(key, sorted(names))}; allowed keys in "
                     f"[{section}]{which} are {', '.join(sorted(names))}{hint}."

@@ -468,11 +468,14 @@ def closest_path(name: str, candidates: list[str] | None = None) -> str | None:
     'motor.armature_resistance_ohm'
     >>> closest_path("motor.lead_m")  # the field sits in another block
     'drivetrain.lead_m'
+    >>> closest_path("controller.kp")  # the unit left out of the name
+    'controller.kp_v_per_m'
     """
     import difflib
 
     pool = list(_INFO) if candidates is None else candidates
-    matches = difflib.get_close_matches(name, pool, n=1, cutoff=0.6)
+    matches = [p for p in pool if p.startswith(f"{name}_")][:1]
+    matches = matches or difflib.get_close_matches(name, pool, n=1, cutoff=0.6)
     if not matches:  # the field's name under another section, or without one
         field = name.rpartition(".")[2]
         matches = [p for p in pool if p.rpartition(".")[2] == field][:1]

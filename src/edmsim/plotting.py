@@ -126,7 +126,9 @@ def plot_tracked(results: Sequence[SimulationResult], ax: Axes | None = None, **
     spec, first = results[0].experiment, results[0]
     ax = plot_signal(results, spec.tracked, ax, reference=spec.reference(first.params), **kwargs)
     paper = all(r.params == lee2016().model(r.model) for r in results)  # type: ignore[arg-type]  # a result's model is a Model
-    ax.set_title(f"{spec.title}\n({spec.figure} of Lee et al. 2016)" if paper else f"{spec.title}\n(edited parameters)")
+    titles = {spec.title(r.params) for r in results}  # one controller and start: named; several: the plain title
+    title = titles.pop() if len(titles) == 1 else spec.title()
+    ax.set_title(f"{title}\n({spec.figure} of Lee et al. 2016)" if paper else f"{title}\n(edited parameters)")
     note_beyond_supply(ax, results)
     return ax
 

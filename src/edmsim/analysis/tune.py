@@ -44,6 +44,7 @@ import numpy as np
 import pandas as pd
 
 from ..batch import simulate_batch
+from ..components.controllers import controller_label
 from ..components.servo_drive import input_range_v
 from ..config import read_toml, to_toml
 from ..experiments import Model, experiment_spec, simulate
@@ -626,5 +627,5 @@ def plot_before_after(before: SimulationResult, after: SimulationResult) -> Any:
 
     spec = before.experiment
     ax = plot_signal([before, after], spec.tracked, reference=spec.reference(before.params), labels=["start", "tuned"])
-    ax.set_title(f"{spec.title}\n{before.params.controller.kind} before and after tuning ({before.model} plant)")
+    ax.set_title(f"{spec.title(before.params)}\n{controller_label(before.params.controller.kind)} before and after tuning ({before.model} plant)")
     return ax

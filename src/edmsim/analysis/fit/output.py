@@ -92,6 +92,14 @@ def _interval_text(fit: TraceFit, path: str) -> str:
     return f"[{interval[0] * scale:.6g}, {interval[1] * scale:.6g}]{unit}{note}"
 
 
+def _identifiable_text(fit: TraceFit, path: str) -> str:
+    """``yes``, ``no``, or why it is not known: a parameter with no profile interval has no
+    verdict (the evaluation budget ran out before its profile)."""
+    if fit.intervals[path] is None:
+        return "not known: no profile (budget)"
+    return "yes" if fit.identifiable[path] else "no"
+
+
 def _parameters_table(fit: TraceFit) -> pd.DataFrame:
     rows = []
     for path, value in fit.values.items():
@@ -101,7 +109,7 @@ def _parameters_table(fit: TraceFit) -> pd.DataFrame:
             "value": _value_text(fit, path, value),
             f"{fit.level:.0%} profile interval": _interval_text(fit, path),
             "linearised SE (its unit)": fit.standard_errors[path] * scale,
-            "identifiable": fit.identifiable[path],
+            "identifiable": _identifiable_text(fit, path),
             "at a bound": fit.at_bound[path],
             "Jacobian change at h/2": fit.step_disagreement[path],
         })
@@ -198,7 +206,7 @@ def _trace_document(fit: TraceFit) -> dict[str, Any]:
                 "interval": _listed(fit.intervals[p]),
                 "interval_closed": list(fit.interval_closed[p]),
                 "interval_level": fit.level,
-                "identifiable": fit.identifiable[p],
+                "identifiable": fit.identifiable[p] if fit.intervals[p] is not None else None,  # null: no profile
                 "at_bound": fit.at_bound[p],
                 "standard_error_linearised": fit.standard_errors[p],
                 "jacobian_step_disagreement": fit.step_disagreement[p],
@@ -330,7 +338,8 @@ def summary(result: TraceFit | TargetFit, out: Path) -> str:
         f"Estimates with {fit.level:.0%} profile-likelihood intervals:",
     ]
     for path, value in fit.values.items():
-        flags = ("" if fit.identifiable[path] else "  (not identifiable from these data)") + (
+        verdict = _identifiable_text(fit, path)
+        flags = {"yes": "", "no": "  (not identifiable from these data)"}.get(verdict, f"  (identifiable: {verdict})") + (
             "  (at a bound)" if fit.at_bound[path] else "")
         lines.append(f"  {path} = {_value_text(fit, path, value)}, interval {_interval_text(fit, path)}{flags}")
     lines += [f"Warning: {w}" for w in fit.warnings]
