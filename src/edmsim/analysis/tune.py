@@ -627,5 +627,6 @@ def plot_before_after(before: SimulationResult, after: SimulationResult) -> Any:
 
     spec = before.experiment
     ax = plot_signal([before, after], spec.tracked, reference=spec.reference(before.params), labels=["start", "tuned"])
-    ax.set_title(f"{spec.title(before.params)}\n{controller_label(before.params.controller.kind)} before and after tuning ({before.model} plant)")
+    label = controller_label(before.params.controller.kind)
+    ax.set_title(f"{spec.title(before.params)}\n{label} before and after tuning ({before.model} plant)")
     return ax

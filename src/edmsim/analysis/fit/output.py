@@ -339,8 +339,8 @@ def summary(result: TraceFit | TargetFit, out: Path) -> str:
     ]
     for path, value in fit.values.items():
         verdict = _identifiable_text(fit, path)
-        flags = {"yes": "", "no": "  (not identifiable from these data)"}.get(verdict, f"  (identifiable: {verdict})") + (
-            "  (at a bound)" if fit.at_bound[path] else "")
+        flags = {"yes": "", "no": "  (not identifiable from these data)"}.get(verdict, f"  (identifiable: {verdict})")
+        flags += "  (at a bound)" if fit.at_bound[path] else ""
         lines.append(f"  {path} = {_value_text(fit, path, value)}, interval {_interval_text(fit, path)}{flags}")
     lines += [f"Warning: {w}" for w in fit.warnings]
     files = ["fitted.toml", "fit.json", "fit.md", "fit.png"]
