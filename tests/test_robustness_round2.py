@@ -84,12 +84,12 @@ def test_a_failed_step_leaves_the_stepper_where_it_was(preset: SystemParams) -> 
     state, signals, time_s = stepper.state, stepper.signals, stepper.time_s
     good = stepper.params
     with pytest.warns(edmsim.PlausibilityWarning):
-        stepper.params = good.with_values({"solver.max_steps": 1})  # too few steps for one period
+        stepper.session.retune(good.with_values({"solver.max_steps": 1}))  # too few steps for one period
     with pytest.raises(SimulationError) as err:
         stepper.step(3.0)
     one_sentence(err, "max_steps", "back at the start of that step")
     assert stepper.state == state and stepper.signals == signals and stepper.time_s == time_s
-    stepper.params = good
+    stepper.session.retune(good)
     assert stepper.step(3.0) == expected
 
 
