@@ -8,14 +8,11 @@ True
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
-from importlib.metadata import version as _version
+from importlib import import_module as _import_module
+from typing import TYPE_CHECKING
 
-from .analysis.linearize import linearize, predict_limit_cycles, to_nlsys
-from .comparison import Comparison, compare
 from .components.controllers.pid import PIDParams
 from .config import load_config, parse_config, to_toml
-from .experiments import EXPERIMENTS, Experiment, simulate
 from .parameter_info import ParameterInfo, PlausibilityWarning, all_parameter_info, parameter_info
 from .params import (
     BacklashParams,
@@ -33,8 +30,26 @@ from .params import (
     matched_control_gain_m_per_v,
 )
 from .presets import PRESETS, get_preset, lee2016
-from .result import SimulationError, SimulationResult
-from .stepping import Stepper
+
+if TYPE_CHECKING:  # pragma: no cover - imported on first use (see __getattr__)
+    from . import batch
+    from .analysis.linearize import linearize, predict_limit_cycles, to_nlsys
+    from .comparison import Comparison, compare
+    from .experiments import EXPERIMENTS, Experiment, simulate
+    from .result import SimulationError, SimulationResult
+    from .stepping import Stepper
+
+_LAZY = {
+    "linearize": ".analysis.linearize",
+    "predict_limit_cycles": ".analysis.linearize",
+    "to_nlsys": ".analysis.linearize",
+    "Comparison": ".comparison", "compare": ".comparison",
+    "EXPERIMENTS": ".experiments", "Experiment": ".experiments", "simulate": ".experiments",
+    "SimulationError": ".result", "SimulationResult": ".result",
+    "Stepper": ".stepping",
+}
+"""Public names imported on first use, so that ``import edmsim`` (and the command line's
+``--help`` and ``params``) stays quick."""
 
 __all__ = [
     "EXPERIMENTS",
@@ -74,16 +89,22 @@ __all__ = [
     "simulate",
     "to_toml",
 ]
-try:
-    __version__ = _version("edmsim")
-except _PackageNotFoundError:  # pragma: no cover - running from a source tree that is not installed
-    __version__ = "unknown"
 
 
 def __getattr__(name: str) -> object:
-    """``edmsim.batch`` on first use (it imports pandas, which ``import edmsim`` need not)."""
+    """The names of :data:`_LAZY`, ``edmsim.batch`` (it imports pandas) and ``__version__``
+    on first use."""
+    if name in _LAZY:
+        value = getattr(_import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
     if name == "batch":
-        import importlib
+        return _import_module(".batch", __name__)
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
 
-        return importlib.import_module(".batch", __name__)
+        try:
+            return version("edmsim")
+        except PackageNotFoundError:  # pragma: no cover - running from a source tree that is not installed
+            return "unknown"
     raise AttributeError(f"module 'edmsim' has no attribute {name!r}")

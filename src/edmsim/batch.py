@@ -27,9 +27,15 @@ __all__ = ["simulate_batch", "STATS_COLUMNS"]
 STATS_COLUMNS = S.STATS_NAMES
 """The solver statistics columns of a batch table, one count per variant."""
 TRACE_ROWS = 1 << 16
-"""A variant of at most this many output rows holds its whole trace (25 signals: 13 MB per core)."""
+"""A variant of at most this many output rows holds its whole trace (the five signals the metrics need: 2.6 MB
+per core)."""
 CHUNK_ROWS = 4096
 """A longer variant holds this many output rows at a time (plus one step's worth)."""
+
+
+def _metric_signals(tracked: str, velocity: str) -> tuple[str, ...]:
+    """The signals a batch records, in the kernel's order: time, the three the metrics read, the peak's."""
+    return ("time_s", tracked, velocity, "short_circuit_time_s", "voltage_cmd_v")
 
 
 def simulate_batch(
@@ -82,10 +88,7 @@ def simulate_batch(
         solver.max_step_s,
         int(solver.max_steps),
         S.METHODS[solver.method],
-        system.signal_index(spec.tracked),
-        system.signal_index(spec.velocity),
-        system.signal_index("short_circuit_time_s"),
-        system.signal_index("voltage_cmd_v"),
+        np.array([system.signal_index(name) for name in _metric_signals(spec.tracked, spec.velocity)]),
         np.array([spec.initial(r) for r in runs]),
         np.array([spec.reference(r) for r in runs]),
         np.array([SETTLING_BAND * spec.scale(r) for r in runs]),

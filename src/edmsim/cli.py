@@ -20,7 +20,7 @@ import numpy as np
 
 from .components.controllers import CONTROLLERS, controller_label
 from .config import load_config, to_toml
-from .experiments import EXPERIMENTS, Model, check_solver
+from .experiments import EXPERIMENTS, Model, check_solver, recorded_signals
 from .experiments import simulate as run_experiment
 from .kernel_cache import CacheWarning
 from .parameter_info import PlausibilityWarning, explain
@@ -252,9 +252,18 @@ def _clean(out: Path) -> None:
         remove_stale_temp_files(folder)
 
 
-def _run(system: SystemParams, experiment: str, model: Model, solver: SolverParams | None = None) -> SimulationResult:
-    """One run; a run whose metrics are not finite is a failure, never a result."""
-    result = run_experiment(system, experiment, model, solver=solver, progress=True)
+def _pulse_signals() -> tuple[str, ...]:
+    """The signals the pulse metrics read."""
+    from .pulse_analysis import RUN_SIGNALS
+
+    return RUN_SIGNALS
+
+
+def _run(system: SystemParams, experiment: str, model: Model, solver: SolverParams | None = None,
+         signals: list[str] | None = None) -> SimulationResult:
+    """One run (recording ``signals``, default all); a run whose metrics are not finite is a failure, never a
+    result."""
+    result = run_experiment(system, experiment, model, solver=solver, signals=signals, progress=True)
     bad = [f"{k} = {v}" for k, v in result.metrics.items() if isinstance(v, float) and math.isinf(v)]
     if bad:
         raise SimulationError(
@@ -278,12 +287,21 @@ def _run(system: SystemParams, experiment: str, model: Model, solver: SolverPara
     help="File format of the trace.",
 )
 @click.option("--no-trace", is_flag=True, help="Write no trace file (metrics.json and the PNG only).")
+@click.option(
+    "--signals", metavar="NAME,...",
+    help="Record only these signals (comma-separated) and write them to the trace, with time_s; the metrics "
+    "and the figure record their own as well. Saves time and memory on long runs  [default: the experiment's "
+    "trace columns].",
+)
 def simulate(
     config: Path | None, preset: str | None, experiment: str, model: Model, out: Path,
-    output_interval: float | None, trace_format: str, no_trace: bool,
+    output_interval: float | None, trace_format: str, no_trace: bool, signals: str | None,
 ) -> None:
     """Run one experiment on one model: trace CSV, metrics.json (merged) and a PNG in --out."""
     system, _ = _load(config, preset)
+    wanted = None if signals is None else [name.strip() for name in signals.split(",") if name.strip()]
+    if wanted is not None and not wanted:
+        raise click.UsageError(f"--signals {signals!r}: give at least one signal name.")
     solver = None
     if output_interval is not None:
         try:
@@ -293,13 +311,21 @@ def simulate(
             raise click.UsageError(f"--output-interval {output_interval!r}: {err}") from None
     _clean(out)
     check_folder(out, system)  # the parameter file's values; an --output-interval is in provenance.json's command
-    result = _run(system, experiment, model, solver)
+    recorded = None
+    if wanted is not None:
+        try:
+            recorded_signals(system.model(model), experiment, wanted)
+        except ParameterError as err:
+            raise click.UsageError(f"--signals {signals!r}: {err}") from None
+        pulse = system.process.model == "pulse" and experiment == "edm"
+        recorded = [*wanted, *EXPERIMENTS[experiment].metric_signals, *(_pulse_signals() if pulse else ())]
+    result = _run(system, experiment, model, solver, recorded)
     write_provenance(out, system)
     stem = f"{experiment}_{model}"
     trace = None
     if not no_trace:
         path = out / "traces" / f"{stem}.{trace_format}"
-        trace = result.to_parquet(path) if trace_format == "parquet" else result.to_csv(path)
+        trace = result.to_parquet(path, wanted) if trace_format == "parquet" else result.to_csv(path, wanted)
     metrics_path = out / "metrics.json"
     doc = _read_metrics(metrics_path)
     by_model = doc.get(experiment)

@@ -190,7 +190,7 @@ class EDMGapVectorEnv(VectorEnv):
         self._mode = np.zeros((n, max(system.n_modes, 1)), np.int64)
         self._mem = np.zeros((n, max(system.n_memory, 1)))
         self._g = np.zeros((n, self._mod.N_GUARD_ROWS, max(system.n_guards, 1)))
-        self._out = np.zeros((n, 1, system.n_signals))
+        self._out = np.zeros((n, system.n_signals, 1))
         self._stats = np.zeros((n, S.N_STATS), np.int64)
         self._status = np.zeros(n, np.int64)
         self._time = np.zeros(n)
@@ -205,11 +205,11 @@ class EDMGapVectorEnv(VectorEnv):
         s = self.env.stepper
         s.reset(params)
         self._p[k], self._work[k] = s._p, s._work
-        self._mode[k], self._mem[k], self._out[k, 0] = s._mode, s._mem, s.row
+        self._mode[k], self._mem[k], self._out[k, :, 0] = s._mode, s._mem, s.row
         self._time[k], self._steps[k], self._w0[k] = 0.0, 0, s.row[self.env._w_index]
 
     def _observations(self) -> np.ndarray:
-        obs = self._out[:, 0, self.env._obs_index].astype(np.float32)
+        obs = self._out[:, self.env._obs_index, 0].astype(np.float32)
         return np.clip(obs, self.single_observation_space.low, self.single_observation_space.high)
 
     def reset(
@@ -247,7 +247,7 @@ class EDMGapVectorEnv(VectorEnv):
             self._reset_one(int(k))
         u = np.clip(values, -1.0, 1.0) * self.env.voltage_limit_v
         self._p[:, self._command] = u
-        w_before = self._out[:, 0, self.env._w_index].copy()
+        w_before = self._out[:, self.env._w_index, 0].copy()
         solver = self.env.base.solver
         t1 = (self._steps + 1) * self.env.stepper.control_period_s
         running = ~restart
@@ -263,8 +263,8 @@ class EDMGapVectorEnv(VectorEnv):
                                       f"{S.STATUS_MESSAGES[int(status[status != 0][0])]}.")
             self._work[sel], self._mode[sel], self._mem[sel], self._out[sel] = work, mode, mem, out
             self._time[sel], self._steps[sel] = t_end, self._steps[sel] + 1
-        w = self._out[:, 0, self.env._w_index]
-        shorted = (self._out[:, 0, self.env._stop_index] == 2).astype(float)
+        w = self._out[:, self.env._w_index, 0]
+        shorted = (self._out[:, self.env._stop_index, 0] == 2).astype(float)
         rewards = np.where(running, (w_before - w) * 1e6 - self.env.short_circuit_penalty * shorted, 0.0)
         terminated = running & ((self._w0 - w) >= self.env.target_depth_m)
         truncated = running & ~terminated & (self._time >= self.env.time_limit_s * (1 - 1e-12))

@@ -8,7 +8,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import cache
 from typing import Literal
@@ -25,7 +25,8 @@ from .solver.status import STATUS_OK
 from .system import System
 
 __all__ = [
-    "EXPERIMENTS", "FIG12_LEVEL_M", "Experiment", "ideal_open_loop_speed_rad_s", "simulate", "system_for", "system_of",
+    "EXPERIMENTS", "FIG12_LEVEL_M", "Experiment", "ideal_open_loop_speed_rad_s", "recorded_signals", "simulate",
+    "system_for", "system_of",
 ]
 
 Model = Literal["linear", "nonlinear"]
@@ -98,6 +99,11 @@ class Experiment:
             return self.plain_title
         start = format_value("experiment.initial_electrode_position_m", params.experiment.initial_electrode_position_m)
         return self.title_template.format(controller=controller_label(params.controller.kind), start=start)
+
+    @property
+    def metric_signals(self) -> tuple[str, ...]:
+        """The signals :attr:`SimulationResult.metrics` reads (besides ``time_s``)."""
+        return (self.tracked, self.velocity, "short_circuit_time_s")
 
     @property
     def closed_loop(self) -> bool:
@@ -226,15 +232,18 @@ def simulate(
     model: Model = "nonlinear",
     *,
     solver: SolverParams | None = None,
+    signals: Iterable[str] | None = None,
     progress: bool = False,
 ) -> SimulationResult:
     """Run one experiment on one model and return its :class:`SimulationResult`.
 
     ``model="linear"`` switches every servo nonlinearity off (:meth:`SystemParams.linear`);
     the EDM process equations are the same in both. ``solver`` overrides ``params.solver``.
-    ``progress`` shows the simulated time on stderr once a run has taken 2 s (the results
-    are the same to the bit). Raises :class:`SimulationError` if the integration fails
-    (never returns NaN traces).
+    ``signals`` records only those signals (``time_s`` always), which saves time and memory
+    on long runs; the default records every signal of the system. ``progress`` shows the
+    simulated time on stderr once a run has taken 2 s (the results are the same to the bit).
+    Raises :class:`SimulationError` if the integration fails (never returns NaN traces).
+    The signals are views of one column-major array, not copies.
     """
     if not isinstance(params, SystemParams):
         raise ParameterError(f"params = {params!r} has the wrong type: expected a SystemParams, e.g. edmsim.lee2016().")
@@ -246,10 +255,27 @@ def simulate(
     run_params = params.model(model)
     solver = solver or run_params.solver
     system = system_of(run_params, experiment)
-    run = system.run(system.pack(run_params), spec.duration_s(run_params), solver, progress=progress)
+    names = None if signals is None else recorded_signals(run_params, experiment, signals)
+    run = system.run(system.pack(run_params), spec.duration_s(run_params), solver, signals=names, progress=progress)
     if run.status != STATUS_OK:
         raise SimulationError(f"{experiment} ({model}) failed at the solver: {run.message}.")
-    signals = {name: run.out[:, k].copy() for k, name in enumerate(system.signal_names)}
     return SimulationResult(
-        experiment=spec, model=model, params=run_params, solver=solver, signals=signals, stats=run.stats
+        experiment=spec, model=model, params=run_params, solver=solver,
+        signals=dict(zip(run.names, run.out.T, strict=True)), stats=run.stats,
     )
+
+
+def recorded_signals(params: SystemParams, experiment: str, signals: Iterable[str]) -> tuple[str, ...]:
+    """``time_s`` and the names in ``signals`` (each once, in order) that a run of ``params``
+    in ``experiment`` records, or a one-sentence error for a name that is no signal of it."""
+    system = system_of(params, experiment)
+    if isinstance(signals, str) or not isinstance(signals, Iterable):
+        raise ParameterError(f"signals = {signals!r:.80} has the wrong type: expected a list of signal names.")
+    names = list(signals)
+    unknown = [n for n in names if n not in system.signal_names]
+    if unknown:
+        raise ParameterError(
+            f"signals = {unknown[0]!r} is not a signal of experiment {experiment!r}: choose from "
+            f"{', '.join(system.signal_names)}."
+        )
+    return tuple(dict.fromkeys(["time_s", *names]))

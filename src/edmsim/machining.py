@@ -108,10 +108,11 @@ def machine(params: SystemParams, depth_m: float, *, max_duration_s: float = 360
     work[0] = system.initial_state(p)
     mode, mem = np.zeros(max(system.n_modes, 1), np.int64), np.zeros(max(system.n_memory, 1))
     g = np.zeros((mod.N_GUARD_ROWS, max(system.n_guards, 1)))
-    first = np.full((1, system.n_signals), np.nan)
+    every, sig = np.arange(system.n_signals), np.empty((1, system.n_signals))
+    first = np.full((system.n_signals, 1), np.nan)  # a row per signal, as the kernel writes them
     if not mod.start(work[0], mode, mem, p, g[1]):
         raise SimulationError(f"machining failed at the start: {S.STATUS_MESSAGES[S.STATUS_TOO_MANY_EVENTS]}.")
-    mod.record(0.0, work[0], mode, mem, p, first, 0)
+    mod.emit(0.0, work[0], mode, mem, p, sig, every, first, 0)
     mod.fresh_solver(work, min(solver.max_step_s, 1e-7))
     pieces, rows, t, fresh = [first], 1, 0.0, True
     totals = np.zeros(S.N_STATS, dtype=np.int64)
@@ -119,8 +120,8 @@ def machine(params: SystemParams, depth_m: float, *, max_duration_s: float = 360
     reached = False
     scratch = (work.copy(), mode.copy(), mem.copy(), g.copy())  # compile (or load) advance before the clock starts
     method = S.METHODS[solver.method]
-    mod.advance(p, 0.0, 0.0, dt, rows, solver.rtol, atol, solver.max_step_s, 1, method, first.copy(),
-                np.zeros(S.N_STATS, dtype=np.int64), *scratch, 0, True)
+    mod.advance(p, 0.0, 0.0, dt, rows, solver.rtol, atol, solver.max_step_s, 1, method, first.copy(), 0, 1, every,
+                sig.copy(), np.zeros(S.N_STATS, dtype=np.int64), *scratch, 0, True)
     from tqdm import tqdm
 
     bar = tqdm(total=depth_m * 1e6, unit="µm", desc="depth", disable=not progress, leave=False,
@@ -129,30 +130,30 @@ def machine(params: SystemParams, depth_m: float, *, max_duration_s: float = 360
     try:
         while rows < n_max and not reached:
             budget = min(per_piece, n_max - rows)
-            out = np.full((budget + margin, system.n_signals), np.nan)
+            out = np.full((system.n_signals, budget + margin), np.nan)
             stats = np.zeros(S.N_STATS, dtype=np.int64)
             status, written, t = mod.advance(p, t, max_duration_s, dt, rows, solver.rtol, atol, solver.max_step_s,
-                                             int(solver.max_steps), method, out, stats, work, mode, mem, g, budget,
-                                             fresh)
+                                             int(solver.max_steps), method, out, 0, budget + margin, every, sig,
+                                             stats, work, mode, mem, g, budget, fresh)
             if status != S.STATUS_OK:
                 raise SimulationError(f"machining failed at the solver after {t:.4g} s: {S.STATUS_MESSAGES[status]}.")
             totals += stats
-            piece = out[:written]
-            depth = -piece[:, w_col]
+            piece = out[:, :written]
+            depth = -piece[w_col]
             hit = np.flatnonzero(depth >= depth_m)
             if hit.size:
-                piece, reached = piece[: hit[0] + 1], True
+                piece, reached = piece[:, : hit[0] + 1], True
             bar.update(min(float(depth[-1 if not hit.size else hit[0]]), depth_m) * 1e6 - bar.n)
             pieces.append(piece)
-            rows, fresh = rows + len(piece), False
+            rows, fresh = rows + piece.shape[1], False
     finally:
         bar.close()
     wall_s = time.perf_counter() - wall_start
-    table = np.concatenate(pieces)
-    duration = (len(table) - 1) * dt
+    table = np.concatenate(pieces, axis=1)  # a row per signal
+    duration = (table.shape[1] - 1) * dt
     run_params = dataclasses.replace(params, experiment=params.experiment.replace(edm_duration_s=duration),
                                      solver=solver)  # both at once: the duration fits the new output interval
-    signals = {name: table[:, k].copy() for k, name in enumerate(system.signal_names)}
+    signals = dict(zip(system.signal_names, table, strict=True))
     stats_doc = dict(zip(S.STATS_NAMES, (int(s) for s in totals), strict=True))
     result = SimulationResult(experiment=experiment_spec("edm"), model="nonlinear", params=run_params, solver=solver,
                               signals=signals, stats=stats_doc)

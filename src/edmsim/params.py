@@ -21,6 +21,7 @@ from typing import Any, ClassVar, Literal, Self
 
 import numpy as np
 
+from ._jit import python_function
 from .components.process.equations import gap_voltage_slope_v_per_m, gap_voltage_v
 from .parameter_info import PlausibilityWarning, block_doc, check_plausible, unknown_path
 
@@ -307,7 +308,7 @@ class ProcessParams(_Block):
                 f"process.arc_voltage_v = {self.arc_voltage_v!r} is not allowed: it must be "
                 f"< process.open_circuit_voltage_v ({self.open_circuit_voltage_v!r})."
             )
-        reference_v = gap_voltage_v(
+        reference_v = python_function(gap_voltage_v)(  # eq. (7) in Python: checking needs no compiler
             self.reference_ignition_delay_s, self.open_circuit_voltage_v, self.arc_voltage_v,
             self.pulse_on_time_s, self.pulse_off_time_s,
         )

@@ -226,6 +226,11 @@ def window_table(result: SimulationResult, window_s: float | None = None) -> pd.
     return table
 
 
+RUN_SIGNALS = (*_COUNTERS, "ignition_delay_sum_s", "removed_volume_m3", "short_circuit_pulse_time_s",
+               "electrode_velocity_m_s", "electrode_position_m", "workpiece_position_m")
+"""The signals :func:`run_metrics` reads (besides ``time_s``)."""
+
+
 def run_metrics(result: SimulationResult) -> dict[str, float]:
     """The run's pulse metrics: pulses, the ratio of each gap state, the mean ignition
     delay of the discharges, MRR in mm³/min, depth, short-circuit time, the electrode's

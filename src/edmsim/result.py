@@ -10,6 +10,7 @@ import os
 import re
 import stat
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -211,17 +212,26 @@ class SimulationResult:
 
         return pd.DataFrame(self.signals).set_index("time_s")
 
-    def to_csv(self, path: str | Path) -> Path:
-        """Write the experiment's CSV columns (SI, unit in the name), atomically."""
+    def _columns(self, signals: Sequence[str] | None) -> list[str]:
+        """``time_s`` and ``signals``, or by default the experiment's CSV columns that this run recorded."""
+        if signals is None:
+            return [name for name in self.experiment.csv_columns if name in self.signals]
+        for name in signals:
+            self[name]  # a one-sentence KeyError for a signal not recorded
+        return list(dict.fromkeys(["time_s", *signals]))
+
+    def to_csv(self, path: str | Path, signals: Sequence[str] | None = None) -> Path:
+        """Write ``time_s`` and ``signals`` (default: the experiment's CSV columns this run
+        recorded, see :func:`edmsim.simulate`'s ``signals``; SI, unit in the name), atomically."""
         path = Path(path)
-        frame = self.to_pandas().reset_index()[list(self.experiment.csv_columns)]
+        frame = self.to_pandas().reset_index()[self._columns(signals)]
         write_atomic(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))
         return path
 
-    def to_parquet(self, path: str | Path) -> Path:
-        """Write the experiment's trace columns (as :meth:`to_csv`) as Parquet, atomically."""
+    def to_parquet(self, path: str | Path, signals: Sequence[str] | None = None) -> Path:
+        """Write the trace columns (as :meth:`to_csv`) as Parquet, atomically."""
         path = Path(path)
-        frame = self.to_pandas().reset_index()[list(self.experiment.csv_columns)]
+        frame = self.to_pandas().reset_index()[self._columns(signals)]
         write_atomic(path, lambda tmp: frame.to_parquet(tmp, index=False))
         return path
 

@@ -82,9 +82,11 @@ class Stepper:
         self._mode = np.zeros(max(n.n_modes, 1), np.int64)
         self._mem = np.zeros(max(n.n_memory, 1))
         self._g = np.zeros((n.module.N_GUARD_ROWS, max(n.n_guards, 1)))
-        self._row = np.zeros((1, n.n_signals))
+        self._out = np.zeros((n.n_signals, 1))  # the signals at the end of the period, a row each
+        self._all = np.arange(n.n_signals)
+        self._sig = np.zeros((1, n.n_signals))
         self._stats = np.zeros(S.N_STATS, np.int64)
-        self._saved = (self._work.copy(), self._mode.copy(), self._mem.copy(), self._g.copy(), self._row.copy())
+        self._saved = (self._work.copy(), self._mode.copy(), self._mem.copy(), self._g.copy(), self._out.copy())
         self.reset()
 
     def reset(self, params: SystemParams | None = None) -> dict[str, float]:
@@ -102,7 +104,7 @@ class Stepper:
         if not self.system.module.start(self._work[0], self._mode, self._mem, self._p, self._g[1]):
             raise SimulationError("the initial modes cannot be made consistent with the state.")
         self.system.module.fresh_solver(self._work, min(self.params.solver.max_step_s, 1e-7))
-        self.system.module.record(0.0, self._work[0], self._mode, self._mem, self._p, self._row, 0)
+        self.system.module.emit(0.0, self._work[0], self._mode, self._mem, self._p, self._sig, self._all, self._out, 0)
         return self.signals
 
     def step(self, command_v: float) -> dict[str, float]:
@@ -122,12 +124,12 @@ class Stepper:
         t0 = self.time_s
         t1 = (self._steps + 1) * self.control_period_s
         self._stats[:] = 0
-        state = (self._work, self._mode, self._mem, self._g, self._row)
+        state = (self._work, self._mode, self._mem, self._g, self._out)
         for saved, now in zip(self._saved, state, strict=True):
             np.copyto(saved, now)
         status = self.system.module.advance(
             self._p, t0, t1, t1, 1, solver.rtol, self._atol, solver.max_step_s, int(solver.max_steps),
-            S.METHODS[solver.method], self._row,
+            S.METHODS[solver.method], self._out, 0, 1, self._all, self._sig,
             self._stats, self._work, self._mode, self._mem, self._g, -1, True,
         )[0]
         if status != S.STATUS_OK:
@@ -140,12 +142,12 @@ class Stepper:
     @property
     def row(self) -> np.ndarray:
         """The signals at the end of the last period, in the order of ``system.signal_names``."""
-        return self._row[0]
+        return self._out[:, 0]
 
     @property
     def signals(self) -> dict[str, float]:
         """The signals at the end of the last period, by name."""
-        return dict(zip(self.system.signal_names, (float(v) for v in self._row[0]), strict=True))
+        return dict(zip(self.system.signal_names, (float(v) for v in self._out[:, 0]), strict=True))
 
     @property
     def state(self) -> dict[str, float]:

@@ -74,9 +74,13 @@ class _Slices:
 
 @dataclass(frozen=True)
 class KernelRun:
-    """Raw kernel output: signal rows, final state, statistics and status."""
+    """Raw kernel output: the recorded signals ``names``, final state, statistics and status.
+
+    ``out`` (rows, len(names)) is stored column-major, so that :meth:`column` is a
+    contiguous view."""
 
     system: System
+    names: tuple[str, ...]
     out: np.ndarray
     x_end: np.ndarray
     stats: dict[str, int]
@@ -88,8 +92,10 @@ class KernelRun:
         return S.STATUS_MESSAGES[self.status]
 
     def column(self, name: str) -> np.ndarray:
-        """One named signal."""
-        return self.out[:, self.system.signal_index(name)]
+        """One recorded signal (a view)."""
+        if name not in self.names:
+            raise KeyError(f"no signal {name!r} was recorded; recorded: {', '.join(self.names)}")
+        return self.out[:, self.names.index(name)]
 
 
 class System:
@@ -205,30 +211,35 @@ class System:
     # --- running ----------------------------------------------------------------------------------
     def run(
         self, p: np.ndarray, duration_s: float, solver: SolverParams, x0: np.ndarray | None = None, *,
-        progress: bool = False,
+        signals: Sequence[str] | None = None, progress: bool = False,
     ) -> KernelRun:
-        """Integrate from ``x0`` (default :meth:`initial_state`) for ``duration_s``. With
-        ``progress`` a bar on stderr shows the simulated time once the run has taken 2 s;
-        the run goes in pieces of output rows then, with exactly the steps of one call."""
+        """Integrate from ``x0`` (default :meth:`initial_state`) for ``duration_s``, recording
+        ``signals`` (default: all, in the order of :attr:`signal_names`). With ``progress`` a
+        bar on stderr shows the simulated time once the run has taken 2 s; the run goes in
+        pieces of output rows then, with exactly the steps of one call."""
         mod = self.module
+        names = self.signal_names if signals is None else tuple(signals)
+        sel = np.array([self.signal_index(name) for name in names], dtype=np.int64)
         x0 = self.initial_state(p) if x0 is None else np.asarray(x0, dtype=float)
         dt = solver.output_interval_s
-        out = np.empty((mod.output_rows(duration_s, dt), self.n_signals))  # the kernel writes every row (NaN if failed)
+        # a row per signal (the kernel writes every column, NaN if failed): transposed, a column-major table
+        out = np.empty((sel.size, mod.output_rows(duration_s, dt)))
+        sig = np.empty((1, self.n_signals))
         stats = np.zeros(S.N_STATS, dtype=np.int64)
         work = np.zeros((mod.N_WORK, self.n_states))
         mode, mem = np.zeros(max(self.n_modes, 1), np.int64), np.zeros(max(self.n_memory, 1))
         g = np.zeros((mod.N_GUARD_ROWS, max(self.n_guards, 1)))
         args = (solver.rtol, self.atol(solver), solver.max_step_s, int(solver.max_steps), S.METHODS[solver.method])
         if not progress:
-            status = mod.integrate(p, x0, duration_s, dt, *args, out, stats, work, mode, mem, g)
+            status = mod.integrate(p, x0, duration_s, dt, *args, out, sel, sig, stats, work, mode, mem, g)
         else:
-            status = self._run_in_pieces(p, x0, duration_s, dt, args, out, stats, work, mode, mem, g)
+            status = self._run_in_pieces(p, x0, duration_s, dt, args, out, sel, sig, stats, work, mode, mem, g)
         stats_by_name = dict(zip(S.STATS_NAMES, (int(s) for s in stats), strict=True))
-        return KernelRun(self, out, work[0].copy(), stats_by_name, int(status))
+        return KernelRun(self, names, out.T, work[0].copy(), stats_by_name, int(status))
 
     def _run_in_pieces(self, p: np.ndarray, x0: np.ndarray, duration_s: float, dt: float, args: tuple[Any, ...],
-                       out: np.ndarray, stats: np.ndarray, work: np.ndarray, mode: np.ndarray, mem: np.ndarray,
-                       g: np.ndarray) -> int:
+                       out: np.ndarray, sel: np.ndarray, sig: np.ndarray, stats: np.ndarray, work: np.ndarray,
+                       mode: np.ndarray, mem: np.ndarray, g: np.ndarray) -> int:
         from tqdm import tqdm
 
         mod = self.module
@@ -236,15 +247,15 @@ class System:
         if not mod.start(work[0], mode, mem, p, g[1]):
             out[:] = np.nan
             return S.STATUS_TOO_MANY_EVENTS
-        mod.record(0.0, work[0], mode, mem, p, out, 0)
+        mod.emit(0.0, work[0], mode, mem, p, sig, sel, out, 0)
         mod.fresh_solver(work, min(args[2], 1e-7, duration_s))
-        rows, t, fresh, n_out = 1, 0.0, True, out.shape[0]
+        rows, t, fresh, n_out = 1, 0.0, True, out.shape[1]
         piece = max(4096, n_out // 200)
         bar = None  # started after the first piece, so that compiling the kernel is not counted
         try:
             while rows < n_out:
-                status, written, t_new = mod.advance(p, t, duration_s, dt, rows, *args, out[rows:], stats, work, mode,
-                                                     mem, g, piece, fresh)
+                status, written, t_new = mod.advance(p, t, duration_s, dt, rows, *args, out, rows, n_out - rows, sel,
+                                                     sig, stats, work, mode, mem, g, piece, fresh)
                 if status != S.STATUS_OK:
                     return int(status)
                 if bar is None:
@@ -301,7 +312,7 @@ def _generate(system: System) -> str:
         "",
         "import math",
         "",
-        "from edmsim._jit import jit",
+        "from edmsim._jit import inline, jit",
     ]
     L += [f"import {c.module} as {alias[c.name]}" for c in comps]
     L += [
@@ -322,7 +333,7 @@ def _generate(system: System) -> str:
         L.append(f"# {c.name}: x{list(s.x)} mode{list(s.mode)} mem{list(s.mem)} p{list(s.p)} "
                  f"guards{list(s.guards)} signals{list(s.signals)}")
     # wires
-    L += ["", "", "@jit", "def _wires(t, x, mode, mem, p):", '    """Every output wire, in evaluation order."""']
+    L += ["", "", "@inline", "def _wires(t, x, mode, mem, p):", '    """Every output wire, in evaluation order."""']
     for c in comps:
         if c.outputs:
             feed = "".join(f", {value(c, w)}" for w in (i.name for i in c.inputs) if w in c.feedthrough)
@@ -369,7 +380,7 @@ def _generate(system: System) -> str:
             body += [unpack, f"    {alias[c.name]}.initialise({head(c)}{inputs(c)})"]
     L += body or ["    pass"]
     # recorded signals
-    L += ["", "", "@jit", "def record(t, x, mode, mem, p, out, row):", unpack, "    out[row, 0] = t"]
+    L += ["", "", "@inline", "def record(t, x, mode, mem, p, out, row):", unpack, "    out[row, 0] = t"]
     for c in comps:
         if c.signals:
             a, b = system.slices[c.name].signals

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .._jit import jit
+from .._jit import inline, jit
 from .base import Component, Input, Signal, State, slots
 from .process.equations import gap_for_ignition_delay_m, gap_voltage_v
 
@@ -77,7 +77,7 @@ def start(x, p, vg):
     x[0] = vg
 
 
-@jit
+@inline
 def record(t, x, m, c, p, vg, row):
     row[0] = measured(x, p, vg)
     row[1] = p[KC] * (row[0] - p[VREF])

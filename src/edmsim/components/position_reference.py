@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .._jit import jit
+from .._jit import inline, jit
 from .base import Component, Input, Signal
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -34,6 +34,6 @@ def outputs(t, x, m, c, p, z):
     return (z - p[0],)
 
 
-@jit
+@inline
 def record(t, x, m, c, p, z, row):
     row[0] = z - p[0]

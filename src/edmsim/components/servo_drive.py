@@ -559,7 +559,7 @@ def initialise(t, x, m, c, p, u_cmd, w):
     m[M_AMP] = amplifier_region(u_cmd, p)
 
 
-@jit
+@inline
 def record(t, x, m, c, p, u_cmd, w, row):
     """The signals of :data:`SIGNALS`."""
     row[S_UCMD] = u_cmd

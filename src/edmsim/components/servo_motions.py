@@ -18,7 +18,7 @@ import dataclasses
 import math
 from typing import TYPE_CHECKING
 
-from .._jit import jit
+from .._jit import inline, jit
 from . import gap_sensor
 from .base import Component, Input, Signal, slots
 
@@ -137,7 +137,7 @@ def initialise(t, x, m, c, p, e, z, on_workpiece, short_fraction):
     _schedule(t, c, p)
 
 
-@jit
+@inline
 def record(t, x, m, c, p, e, z, on_workpiece, short_fraction, row):
     row[0] = c[C_PHASE]
     row[1] = math.nan if c[C_PHASE] == GAP_CONTROL else motion_reference_m(t, c, p)

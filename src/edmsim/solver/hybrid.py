@@ -22,9 +22,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
-from edmsim._jit import jit
+from edmsim._jit import inline, jit
 from edmsim.metrics import (
     N_ACC, N_METRICS, metrics_finish, metrics_middle, metrics_pass1, metrics_pass2, metrics_start, step_metrics_kernel,
 )
@@ -335,7 +335,7 @@ def _trial(stiff, t, h, mode, mem, p, work):
     return 6
 
 
-@jit
+@inline
 def _dense(y0, y1, q2, q3, q4, s, out):
     """The step's dense output at fraction ``s`` in [0, 1] (quartic for Dormand-Prince,
     cubic for Rodas4, whose ``q4`` is zero)."""
@@ -497,41 +497,55 @@ def output_rows(duration_s, interval_s):
 
 
 @jit
-def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, method, out, stats, work, mode, mem, g):
+def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, method, out, sel, sig, stats, work, mode, mem,
+              g):
     """Integrate the system from ``x0`` at t = 0 to ``t_end``; returns the status code.
 
     The caller provides every buffer (so that this loop needs no reference counting):
-    ``out`` (n_out, N_SIGNALS, uninitialised) receives one row of signals every ``dt_out``
-    (the dense output of steps that never cross a switch; NaN from where a failed run
-    stopped), ``stats`` (N_STATS) zeros, ``work`` (N_WORK,
+    ``out`` (len(sel), at least n_out = :func:`output_rows` columns, uninitialised; a row per
+    signal, so that each signal is contiguous) receives the signals ``sel`` (their columns in ``record``'s row) every
+    ``dt_out`` in its columns (the dense output of steps that never cross a switch; NaN from
+    where a failed run stopped), ``sig`` (1, N_SIGNALS) scratch for one recorded row,
+    ``stats`` (N_STATS) zeros, ``work`` (N_WORK,
     N_STATES) scratch whose row 0 holds the final state, ``mode`` (N_MODES) zeros, ``mem``
     (N_MEMORY) zeros and ``g`` (N_GUARD_ROWS, N_GUARDS) scratch. ``method`` is
     ``METHOD_DOPRI5`` or ``METHOD_AUTO`` (:mod:`edmsim.solver.status`).
     """
     for j in range(N_STATES):
         work[0, j] = x0[j]
+    n_out = output_rows(t_end, dt_out)
     if not start(work[0], mode, mem, p, g[1]):
-        _fill_nan(out, 0)
+        _fill_nan(out, 0, n_out)
         return STATUS_TOO_MANY_EVENTS
-    record(0.0, work[0], mode, mem, p, out, 0)
+    emit(0.0, work[0], mode, mem, p, sig, sel, out, 0)
     fresh_solver(work, min(max_step, 1e-7, t_end))
-    return advance(p, 0.0, t_end, dt_out, 1, rtol, atol, max_step, max_steps, method, out[1:], stats, work, mode, mem,
-                   g, -1, True)[0]
+    return advance(p, 0.0, t_end, dt_out, 1, rtol, atol, max_step, max_steps, method, out, 1, n_out - 1, sel, sig,
+                   stats, work, mode, mem, g, -1, True)[0]
+
+
+@inline
+def emit(t, x, mode, mem, p, sig, sel, out, col):
+    """The signals ``sel`` at ``t`` into column ``col`` of ``out`` (a row per signal):
+    :func:`record` into the scratch row ``sig`` (1, N_SIGNALS), then the selected columns."""
+    record(t, x, mode, mem, p, sig, 0)
+    for c in range(sel.shape[0]):
+        out[c, col] = sig[0, sel[c]]
 
 
 @jit
-def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, method, out, stats, work, mode, mem, g,
-            row_budget, fresh):
+def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, method, out, col0, n_cols, sel, sig, stats,
+            work, mode, mem, g, row_budget, fresh):
     """Continue from the state in ``work[0]`` at ``t0``, with the modes and memory as they
     are, to ``t_end``; returns ``(status, rows written, time reached)`` and leaves the state
     in ``work[0]``.
 
-    Row ``j`` of ``out`` receives the signals at ``(k_first + j) dt_out``, for the output
-    times in ``(t0, t_end]``; ``work`` carries the step size and the method switch from one
+    Column ``col0 + j`` of ``out`` (a row per signal, as in :func:`integrate`; ``j <
+    n_cols``) receives the signals ``sel`` at ``(k_first + j) dt_out``, for the output times
+    in ``(t0, t_end]``; ``work`` carries the step size and the method switch from one
     call to the next (a stepping controller calls this once per control period). With
     ``row_budget >= 0`` it returns after the step in which that many rows are written,
-    without shortening that step (``out`` must hold the rows of one more step, ``max_step /
-    dt_out + 2``), so that a run in pieces takes exactly the steps of a run in one call;
+    without shortening that step (``n_cols`` must leave room for the rows of one more step,
+    ``max_step / dt_out + 2``), so that a run in pieces takes exactly the steps of a run in one call;
     ``fresh = False`` on the next call then reuses the derivative in ``work[1]`` (first same
     as last) instead of evaluating it again.
 
@@ -541,7 +555,7 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
     Dormand-Prince at its stability limit goes on with Rodas4, until a mode changes or
     Rodas4's steps are no longer long enough to pay for its Jacobian."""
     ns = N_STATES
-    n_out = out.shape[0]
+    n_out = n_cols
     y, f0, tmp, y1, f1, err, yi = work[0], work[1], work[8], work[9], work[7], work[10], work[11]
     q2, q3, q4 = work[Q2_ROW], work[Q3_ROW], work[Q4_ROW]
     g_end, g0 = g[0], g[2]
@@ -639,7 +653,7 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
             tk = (k_first + j_out) * dt_out
             s = (tk - t) / h_done if h_done > 0.0 else 1.0
             _dense(y, y1, q2, q3, q4, min(max(s, 0.0), 1.0), yi)
-            record(tk, yi, mode, mem, p, out, j_out)
+            emit(tk, yi, mode, mem, p, sig, sel, out, col0 + j_out)
             j_out += 1
         for j in range(ns):
             y[j] = y1[j]
@@ -701,38 +715,40 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
     work[H_ROW, 0] = h
     if status == STATUS_OK and not budget_spent:
         while j_out < n_out:  # rounding at the very end: the final state
-            record((k_first + j_out) * dt_out, y, mode, mem, p, out, j_out)
+            emit((k_first + j_out) * dt_out, y, mode, mem, p, sig, sel, out, col0 + j_out)
             j_out += 1
     elif status != STATUS_OK:
-        _fill_nan(out, j_out)
+        _fill_nan(out, col0 + j_out, col0 + n_out)
     return status, j_out, t
 
 
 @jit
-def _fill_nan(out, first):
-    """Rows ``first`` onwards of ``out`` to NaN: what a failed run did not reach."""
-    for j in range(first, out.shape[0]):
-        for k in range(out.shape[1]):
-            out[j, k] = math.nan
+def _fill_nan(out, first, stop):
+    """Columns ``first`` to ``stop`` of ``out`` to NaN: what a failed run did not reach."""
+    for k in range(out.shape[0]):
+        for j in range(first, stop):
+            out[k, j] = math.nan
 
 
 @jit
-def _feed(second, r, acc, tracked, velocity, short, peak_of, initial, reference, t_tail):
-    """One output row into the first or the second metrics pass; the first also keeps the
-    largest magnitude of column ``peak_of`` in ``acc[N_ACC]``."""
+def _feed(second, out, j, acc, initial, reference, t_tail):
+    """Output column ``j`` of ``out`` (the five signals of :func:`integrate_batch`'s ``sel``) into the first
+    or the second metrics pass; the first also keeps the largest magnitude of the peak signal
+    in ``acc[N_ACC]``."""
     if second:
-        metrics_pass2(acc, r[0], r[tracked], initial)
+        metrics_pass2(acc, out[0, j], out[1, j], initial)
     else:
-        metrics_pass1(acc, r[0], r[tracked], r[velocity], r[short], initial, reference, t_tail)
-        acc[N_ACC] = max(acc[N_ACC], abs(r[peak_of]))
+        metrics_pass1(acc, out[0, j], out[1, j], out[2, j], out[3, j], initial, reference, t_tail)
+        acc[N_ACC] = max(acc[N_ACC], abs(out[4, j]))
 
 
 @jit
 def _stream_pass(second, p, x0, t_end, dt_out, n_out, rtol, atol, max_step, max_steps, method, chunk_rows, chunk,
-                 stats, work, mode, mem, g, tracked, velocity, short, peak_of, initial, reference, t_tail, acc):
+                 sel, sig, stats, work, mode, mem, g, initial, reference, t_tail, acc):
     """Integrate one variant from its start, ``chunk_rows`` output rows at a time into
-    ``chunk`` (which holds one more step's rows besides), with exactly the steps of one
-    :func:`integrate` call, and feed every row, in order, to one metrics pass."""
+    ``chunk`` (the five signals of :func:`integrate_batch`'s ``sel``; it holds one more step's rows
+    besides), with exactly the steps of one :func:`integrate` call, and feed every row, in
+    order, to one metrics pass."""
     for j in range(N_STATES):
         work[0, j] = x0[j]
     for j in range(mode.shape[0]):
@@ -741,88 +757,107 @@ def _stream_pass(second, p, x0, t_end, dt_out, n_out, rtol, atol, max_step, max_
         mem[j] = 0.0
     if not start(work[0], mode, mem, p, g[1]):
         return STATUS_TOO_MANY_EVENTS
-    record(0.0, work[0], mode, mem, p, chunk, 0)
-    _feed(second, chunk[0], acc, tracked, velocity, short, peak_of, initial, reference, t_tail)
+    emit(0.0, work[0], mode, mem, p, sig, sel, chunk, 0)
+    _feed(second, chunk, 0, acc, initial, reference, t_tail)
     rows, t, fresh = 1, 0.0, True
     fresh_solver(work, min(max_step, 1e-7, t_end))
     while rows < n_out:
-        capacity = min(chunk.shape[0], n_out - rows)
-        status, written, t = advance(p, t, t_end, dt_out, rows, rtol, atol, max_step, max_steps, method,
-                                     chunk[:capacity], stats, work, mode, mem, g, min(chunk_rows, capacity), fresh)
+        capacity = min(chunk.shape[1], n_out - rows)
+        status, written, t = advance(p, t, t_end, dt_out, rows, rtol, atol, max_step, max_steps, method, chunk, 0,
+                                     capacity, sel, sig, stats, work, mode, mem, g, min(chunk_rows, capacity), fresh)
         if status != STATUS_OK:
             return status
         for j in range(written):
-            _feed(second, chunk[j], acc, tracked, velocity, short, peak_of, initial, reference, t_tail)
+            _feed(second, chunk, j, acc, initial, reference, t_tail)
         rows, fresh = rows + written, False
     return STATUS_OK
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def integrate_batch(
-    p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, method, tracked, velocity, short, peak_of, initial,
-    reference, band, level, tail, trace_rows, chunk_rows, metrics, peaks, stats, status,
+    p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, method, sel, initial, reference, band, level, tail,
+    trace_rows, chunk_rows, metrics, peaks, stats, status,
 ):
     """Run variant ``v`` (row ``p[v]``, start ``x0[v]``, duration ``t_end[v]``) in parallel
     over the cores and fill ``metrics[v]`` (N_METRICS), ``peaks[v]`` (the largest magnitude
-    of signal column ``peak_of``), ``stats[v]`` (N_STATS) and ``status[v]``. The signal
-    columns ``tracked``, ``velocity`` and ``short`` feed the metrics (time is column 0), with
-    the absolute settling band ``band[v]`` and the timed level ``level[v]`` (NaN: none).
+    of the peak signal), ``stats[v]`` (N_STATS) and ``status[v]``. ``sel`` holds the columns
+    of five signals in ``record``'s row: time, the tracked signal, the velocity and the
+    short-circuit time, which feed the metrics, and the peak signal; only these are recorded.
+    The metrics use the absolute settling band ``band[v]`` and the timed level ``level[v]``
+    (NaN: none).
 
     A run of at most ``trace_rows`` rows goes the way of a single run: :func:`integrate`
-    into a whole trace, then :func:`~edmsim.metrics.step_metrics_kernel` on its columns. A
+    into a whole trace, then :func:`~edmsim.metrics.step_metrics_kernel` on its signals. A
     longer one, so that memory does not grow with its length, is integrated twice with the
     same steps, ``chunk_rows`` rows at a time, each row fed to the first metrics pass and
-    then to the second (which needs the final value)."""
-    for v in prange(p.shape[0]):
-        n_out = output_rows(t_end[v], dt_out)
-        work = np.zeros((N_WORK, N_STATES))
-        mode = np.zeros(max(N_MODES, 1), dtype=np.int64)
-        mem = np.zeros(max(N_MEMORY, 1))
-        g = np.zeros((N_GUARD_ROWS, max(N_GUARDS, 1)))
-        acc = np.zeros(N_ACC + 1)
-        if n_out <= trace_rows:
-            out = np.empty((n_out, N_SIGNALS))
-            status[v] = integrate(p[v], x0[v], t_end[v], dt_out, rtol, atol, max_step, max_steps, method, out, stats[v],
-                                  work, mode, mem, g)
-            if status[v] == STATUS_OK:
-                step_metrics_kernel(out[:, 0], out[:, tracked], out[:, velocity], out[:, short], initial[v],
-                                    reference[v], band[v], level[v], tail, metrics[v], acc)
-                for j in range(n_out):
-                    acc[N_ACC] = max(acc[N_ACC], abs(out[j, peak_of]))
-        else:
-            chunk = np.empty((chunk_rows + int(max_step / dt_out) + 2, N_SIGNALS))
-            t_tail = (n_out - 1) * dt_out * (1.0 - tail)
-            metrics_start(acc, reference[v], initial[v], band[v], level[v])
-            status[v] = _stream_pass(False, p[v], x0[v], t_end[v], dt_out, n_out, rtol, atol, max_step, max_steps,
-                                     method, chunk_rows, chunk, stats[v], work, mode, mem, g, tracked, velocity,
-                                     short, peak_of, initial[v], reference[v], t_tail, acc)
-            if status[v] == STATUS_OK:
-                metrics_middle(acc)
-                status[v] = _stream_pass(True, p[v], x0[v], t_end[v], dt_out, n_out, rtol, atol, max_step,
-                                         max_steps, method, chunk_rows, chunk, np.zeros(N_STATS, dtype=np.int64),
-                                         work, mode, mem, g, tracked, velocity, short, peak_of, initial[v],
+    then to the second (which needs the final value). Each thread takes every
+    ``get_num_threads()``-th variant and reuses its buffers from one to the next."""
+    n = p.shape[0]
+    n_rows = 1
+    for v in range(n):
+        n_rows = max(n_rows, output_rows(t_end[v], dt_out))
+    groups = min(n, get_num_threads())
+    for first in prange(groups):
+        work = np.empty((N_WORK, N_STATES))
+        mode = np.empty(max(N_MODES, 1), dtype=np.int64)
+        mem = np.empty(max(N_MEMORY, 1))
+        g = np.empty((N_GUARD_ROWS, max(N_GUARDS, 1)))
+        acc = np.empty(N_ACC + 1)
+        sig = np.empty((1, N_SIGNALS))
+        out = np.empty((sel.shape[0], min(n_rows, trace_rows)))
+        chunk = np.empty((sel.shape[0], chunk_rows + int(max_step / dt_out) + 2))
+        second_stats = np.zeros(N_STATS, dtype=np.int64)
+        for v in range(first, n, groups):
+            n_out = output_rows(t_end[v], dt_out)
+            work[:] = 0.0
+            mode[:] = 0
+            mem[:] = 0.0
+            g[:] = 0.0
+            acc[:] = 0.0
+            if n_out <= trace_rows:
+                status[v] = integrate(p[v], x0[v], t_end[v], dt_out, rtol, atol, max_step, max_steps, method, out,
+                                      sel, sig, stats[v], work, mode, mem, g)
+                if status[v] == STATUS_OK:
+                    step_metrics_kernel(out[0, :n_out], out[1, :n_out], out[2, :n_out], out[3, :n_out], initial[v],
+                                        reference[v], band[v], level[v], tail, metrics[v], acc)
+                    for j in range(n_out):
+                        acc[N_ACC] = max(acc[N_ACC], abs(out[4, j]))
+            else:
+                t_tail = (n_out - 1) * dt_out * (1.0 - tail)
+                metrics_start(acc, reference[v], initial[v], band[v], level[v])
+                status[v] = _stream_pass(False, p[v], x0[v], t_end[v], dt_out, n_out, rtol, atol, max_step, max_steps,
+                                         method, chunk_rows, chunk, sel, sig, stats[v], work, mode, mem, g, initial[v],
                                          reference[v], t_tail, acc)
-            if status[v] == STATUS_OK:
-                metrics_finish(acc, initial[v], reference[v], metrics[v])
-        peaks[v] = acc[N_ACC] if status[v] == STATUS_OK else math.nan
-        if status[v] != STATUS_OK:
-            for k in range(N_METRICS):
-                metrics[v, k] = math.nan
+                if status[v] == STATUS_OK:
+                    metrics_middle(acc)
+                    second_stats[:] = 0
+                    status[v] = _stream_pass(True, p[v], x0[v], t_end[v], dt_out, n_out, rtol, atol, max_step,
+                                             max_steps, method, chunk_rows, chunk, sel, sig, second_stats, work, mode,
+                                             mem, g, initial[v], reference[v], t_tail, acc)
+                if status[v] == STATUS_OK:
+                    metrics_finish(acc, initial[v], reference[v], metrics[v])
+            peaks[v] = acc[N_ACC] if status[v] == STATUS_OK else math.nan
+            if status[v] != STATUS_OK:
+                for k in range(N_METRICS):
+                    metrics[v, k] = math.nan
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def advance_batch(p, t0, t_end, rtol, atol, max_step, max_steps, method, out, stats, work, mode, mem, g, status):
     """:func:`advance` for many independent copies at once, in parallel over the cores:
     copy ``v`` has row ``p[v]``, state ``work[v, 0]``, ``mode[v]``, ``mem[v]``; ``out[v]``
-    (1, N_SIGNALS) receives its signals at ``t_end``; ``stats[v]`` is reset first."""
+    (N_SIGNALS, 1) receives its signals at ``t_end``; ``stats[v]`` is reset first."""
+    sel = np.arange(N_SIGNALS)
     for v in prange(p.shape[0]):
         for k in range(N_STATS):
             stats[v, k] = 0
-        status[v] = advance(p[v], t0, t_end, t_end, 1, rtol, atol, max_step, max_steps, method, out[v], stats[v],
-                            work[v], mode[v], mem[v], g[v], -1, True)[0]
+        sig = np.empty((1, N_SIGNALS))
+        status[v] = advance(p[v], t0, t_end, t_end, 1, rtol, atol, max_step, max_steps, method, out[v], 0, 1, sel, sig,
+                            stats[v], work[v], mode[v], mem[v], g[v], -1, True)[0]
 
 
 __all__ = [
-    "N_GUARD_ROWS", "N_STATS", "N_WORK", "advance", "advance_batch", "fresh_solver", "integrate", "integrate_batch",
+    "N_GUARD_ROWS", "N_STATS", "N_WORK", "advance", "advance_batch", "emit", "fresh_solver", "integrate",
+    "integrate_batch",
     "output_rows", "settle_modes", "start",
 ]

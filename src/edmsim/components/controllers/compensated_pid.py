@@ -43,7 +43,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
-from ..._jit import jit
+from ..._jit import inline, jit
 from ...params import ControllerParams, ParameterError, _num, _rule
 from ..base import Component, Guard, Input, Mode, Signal, slots
 from ..nonlinearities import (
@@ -329,7 +329,7 @@ def initialise(t, x, m, c, p, e, omega, phi):
     m[M_DZ] = unit_saturation_region(_with_friction(u_pid, omega, m, p), p[DZ_EPS])
 
 
-@jit
+@inline
 def record(t, x, m, c, p, e, omega, phi, row):
     ec = corrected_error(e, phi, m, p)
     row[1] = ec - e

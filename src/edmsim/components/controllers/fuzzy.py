@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
-from ..._jit import jit
+from ..._jit import inline, jit
 from ...params import ControllerParams, _num, _rule
 from ..base import Component, Input, Signal, State, slots
 from ..nonlinearities import saturation
@@ -173,7 +173,7 @@ def initialise(t, x, m, c, p, e):
         c[C_NEXT] = math.inf
 
 
-@jit
+@inline
 def record(t, x, m, c, p, e, row):
     rate = c[C_DER] if p[TSAMP] > 0.0 else rate_of(x, p, e)
     row[0] = infer(e / p[E_SCALE], rate / p[R_SCALE])

@@ -61,7 +61,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from ..._jit import jit
+from ..._jit import inline, jit
 from ...params import ControllerParams, ParameterError, _num, _rule
 from ..base import Component, Input, Signal, slots
 from ..nonlinearities import saturation
@@ -394,7 +394,7 @@ def initialise(t, x, m, c, p, e, z):
     sample(t, x, m, c, p, e, z)
 
 
-@jit
+@inline
 def record(t, x, m, c, p, e, z, row):
     row[0] = c[C_THETA]
     row[1] = c[C_THETA + 1]

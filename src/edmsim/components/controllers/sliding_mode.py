@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
-from ..._jit import jit
+from ..._jit import inline, jit
 from ...params import ControllerParams, _num, _rule
 from ..base import Component, Guard, Input, Mode, Signal, State, slots
 from ..nonlinearities import (
@@ -167,6 +167,6 @@ def initialise(t, x, m, c, p, e):
         c[C_NEXT] = math.inf
 
 
-@jit
+@inline
 def record(t, x, m, c, p, e, row):
     row[0] = surface(x, c, p, e)

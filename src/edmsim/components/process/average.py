@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from ..._jit import jit
+from ..._jit import inline, jit
 from ..base import Component, Input, Signal, State, slots
 from .equations import gap_voltage_v, ignition_delay_s, removal_rate_m3_s, sparking_frequency_hz
 
@@ -96,7 +96,7 @@ def derivatives(t, x, m, c, p, z, on_workpiece, td, dx):
     dx[ELL] = -p[WEAR] * dx[W]
 
 
-@jit
+@inline
 def record(t, x, m, c, p, z, on_workpiece, td, row):
     """The process signals; eq. (6) comes from the component's own wire (no second power)."""
     gap = z + x[ELL] - x[W]

@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..._jit import jit
+from ..._jit import inline, jit
 from ..base import Component, Input, Signal, slots
 from .equations import gap_voltage_v, ignition_delay_s
 from .rng import uniform
@@ -431,7 +431,7 @@ def initialise(t, x, m, c, p, z, on_workpiece):
     sample(t, x, m, c, p, z, on_workpiece)
 
 
-@jit
+@inline
 def record(t, x, m, c, p, z, on_workpiece, row):
     """The process signals, and the memory that lets any window be replayed."""
     gap = z + c[C_WEAR] - c[C_W]
