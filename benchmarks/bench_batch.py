@@ -7,11 +7,11 @@ Two workloads, each with the PID gain Kp varied by +-10 % over the variants:
 * the preset's own servo (0.5 s, a row every 20 us, the preset's solver settings).
 
 For each: wall time and variants per second through ``simulate_batch`` on all cores (after
-one warm-up batch, so that compilation is excluded), and the floor under it: the CPU time of
-one run's integration alone in this process (``System.run`` recording only the time, the
-least of repeated runs), that is the most a batch could reach per core, and what it reaches
-per core (cores x wall / variants). The Python side of a batch (packing the variants,
-building the table) is timed apart.
+one warm-up batch, so that compilation is excluded); what a run costs in the batch per core
+(cores x wall / variants) and in CPU time (the process's CPU time over all threads /
+variants, which the machine's other load does not inflate); and the floor under it: the CPU
+time of one run's integration alone in this process (``System.run`` recording only the
+time, the least of repeated runs).
 
 Run: ``python benchmarks/bench_batch.py`` (``--variants N``, default 2 000). Ratios are what
 to quote: these machines are shared and noisy.
@@ -67,17 +67,18 @@ def main() -> None:
     args = parser.parse_args()
     cores = len(os.sched_getaffinity(0))
     print(f"simulate_batch, {args.variants} variants, {cores} cores, wall time after a warm-up batch")
-    print(f"{'workload':<40}{'wall':>9}{'variants/s':>12}{'per run per core':>18}{'one run alone':>15}")
+    print(f"{'workload':<40}{'wall':>9}{'variants/s':>12}{'per run per core':>18}{'CPU per run':>13}"
+          f"{'one run alone':>15}")
     for name, base in workloads().items():
         batch = variants(base, args.variants)
         simulate_batch(batch[:cores * 2], "servo")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         table = simulate_batch(batch, "servo")
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         assert (table["status"] == "success").all()
         alone = one_run_s(base)
         print(f"{name:<40}{wall:>8.3f}s{args.variants / wall:>12.0f}{cores * wall / args.variants * 1e3:>15.3f} ms"
-              f"{alone * 1e3:>12.3f} ms")
+              f"{cpu / args.variants * 1e3:>10.3f} ms{alone * 1e3:>12.3f} ms")
 
 
 if __name__ == "__main__":

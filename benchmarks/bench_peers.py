@@ -8,7 +8,11 @@ about 0.57 s and rests), at rtol 1e-6 and 1e-8 for every tool, atol 1e-9 (edmsim
 relative to each state's scale, the peers' is absolute on the same SI states).
 
 * edmsim: the compiled kernel, ``solver.method = "auto"`` (Dormand-Prince 5(4), Rodas4 in
-  stiff phases; the default) and ``"dopri5"``, guards located inside every step.
+  stiff phases; the default) and ``"dopri5"``, guards located inside every step; and the
+  whole public call ``edmsim.simulate(params, "servo", signals=[...])``, parameters in,
+  result out, recording the electrode position (what the peers record) or every signal
+  (*all signals*). The *matched error* row is ``simulate()`` at the loosest of rtol 1e-6,
+  1e-7 and 1e-8 whose error is no worse than the careful LSODA peer's at the row's rtol.
 * SciPy ``solve_ivp`` with LSODA, two right-hand sides of the same equations:
   *careful*, as a careful user writes it (the state unpacked to Python floats, constants in
   local variables, a list returned), and *NumPy scalars* (indexing the state array, a dict of
@@ -217,6 +221,12 @@ def control_run(system: ct.InterconnectedSystem, params: edmsim.SystemParams, gr
     return np.asarray(resp.outputs).ravel()
 
 
+def simulate_call(params: edmsim.SystemParams, signals: list[str] | None) -> tuple[np.ndarray, dict[str, int]]:
+    """Electrode position and solver statistics of one whole ``edmsim.simulate`` call."""
+    result = edmsim.simulate(params, "servo", signals=signals)
+    return result["electrode_position_m"], result.stats
+
+
 def edmsim_run(params: edmsim.SystemParams) -> tuple[np.ndarray, dict[str, int]]:
     """Electrode position of one kernel run on its output grid, and the solver statistics."""
     system = system_for("servo")
@@ -310,6 +320,11 @@ def main() -> None:
                 p = benchmark_params(duration, rtol, method)
                 secs, (z, stats) = cpu(lambda p=p: edmsim_run(p), repeats)
                 rows.append((f"edmsim {method}", secs, float(np.max(np.abs(z - reference))), str(stats["steps"])))
+            p = benchmark_params(duration, rtol)
+            for name, signals in (("edmsim.simulate(), position", ["electrode_position_m"]),
+                                  ("edmsim.simulate(), all signals", None)):
+                secs, (z, stats) = cpu(lambda p=p, s=signals: simulate_call(p, s), repeats)
+                rows.append((name, secs, float(np.max(np.abs(z - reference))), str(stats["steps"])))
             peer_reps = max(1, repeats // 2) if duration >= 20.0 else repeats
             for name, make in (("SciPy LSODA, careful (floats)", careful_rhs),
                                ("SciPy LSODA, NumPy scalars", numpy_scalar_rhs)):
@@ -320,8 +335,20 @@ def main() -> None:
                 for method in ("LSODA", "RK45"):
                     secs, z = cpu(lambda m=method, c=control, q=p_ref, g=grid, r=rtol: control_run(c, q, g, m, r), 1)
                     rows.append((f"python-control {method}", secs, float(np.max(np.abs(z - reference))), ""))
+            careful_secs, careful_err = next((secs, err) for name, secs, err, _ in rows if "careful" in name)
+            for loose in (1e-6, 1e-7, 1e-8):
+                p = benchmark_params(duration, loose)
+                secs, (z, stats) = cpu(lambda p=p: simulate_call(p, ["electrode_position_m"]), repeats)
+                err = float(np.max(np.abs(z - reference)))
+                if err <= careful_err:
+                    rows.append((f"simulate(), matched error ({loose:g})", secs, err, str(stats["steps"])))
+                    break
             for name, secs, err, steps in rows:
                 _line(rtol, name, secs, rows[0][1], err, steps)
+            for name, secs, _, _ in rows[2:4]:
+                print(f"{rtol:>6g}  careful LSODA / {name}: {careful_secs / secs:.1f}x")
+            if rows[-1][0].startswith("simulate(), matched"):
+                print(f"{rtol:>6g}  careful LSODA / {rows[-1][0]}: {careful_secs / rows[-1][1]:.1f}x")
             p_end = benchmark_params(duration, rtol).with_values({"solver.output_interval_s": END_GRID_S})
             end_secs, (z_end, stats) = cpu(lambda p=p_end: edmsim_run(p), repeats)
             rhs = careful_rhs(p_ref)
@@ -330,7 +357,7 @@ def main() -> None:
                   str(stats["steps"]))
             _line(rtol, "SciPy LSODA careful, end only", peer_secs, end_secs, abs(peer_z - reference[-1]), "")
             print(f"{rtol:>6g}  {f'the grid alone ({grid.size} x {servo.n_signals})':<34}{grid_secs * 1e3:>8.2f} ms"
-                  f"   careful LSODA / grid alone {rows[2][1] / grid_secs:.1f}x")
+                  f"   careful LSODA / grid alone {careful_secs / grid_secs:.1f}x")
 
     (cold_cpu, cold_wall), (warm_cpu, warm_wall) = compile_times()
     print("\nCompile (excluded above), a fresh process importing edmsim and running the 0.2 s servo once:")

@@ -271,11 +271,13 @@ def _free_step_ends(duration_s: float, solver) -> tuple[np.ndarray, np.ndarray]:
     work[0] = system.initial_state(p)
     assert mod.start(work[0], mode, mem, p, g[1])
     mod.fresh_solver(work, 1e-7)
-    out = np.zeros((int(solver.max_step_s / duration_s) + 2, system.n_signals))
+    rows = int(solver.max_step_s / duration_s) + 2
+    out, every, sig = np.zeros((system.n_signals, rows)), np.arange(system.n_signals), np.zeros((1, system.n_signals))
     times, positions, t, fresh = [0.0], [work[0, 0]], 0.0, True
     while t < duration_s:
         status, _, t = mod.advance(p, t, duration_s, duration_s, 1, solver.rtol, system.atol(solver),
-                                   solver.max_step_s, solver.max_steps, 0, out, stats, work, mode, mem, g, 0, fresh)
+                                   solver.max_step_s, solver.max_steps, 0, out, 0, rows, every, sig, stats, work, mode,
+                                   mem, g, 0, fresh)
         assert status == 0
         times.append(t)
         positions.append(work[0, 0])

@@ -12,7 +12,8 @@ numba is imported when it is first needed, not when a module that defines compil
 is imported (``edmsim --help`` and ``edmsim params`` never need it): until then :func:`jit`
 returns a :class:`Deferred` stand-in. :func:`compile_all` (run before a generated system
 module is imported, and by the first call of any stand-in) makes every stand-in a numba
-dispatcher and puts the dispatcher in its place in every edmsim module, so that numba, which
+dispatcher and puts the dispatcher in its place in every edmsim module (and in the module that
+defined it, a component of one's own), so that numba, which
 resolves the functions a compiled function calls through its module's globals, sees only
 dispatchers.
 """
@@ -66,15 +67,17 @@ def _dispatcher(function: Callable[..., Any], options: dict[str, Any]) -> Any:
 
 def compile_all() -> None:
     """Import numba, make every :class:`Deferred` a dispatcher, and put each dispatcher in
-    the place of its stand-in in every loaded edmsim module (once per process)."""
+    the place of its stand-in in every loaded edmsim module and in the modules that defined
+    them (once per process)."""
     global _LOADED
     if _LOADED:
         return
     for deferred in _DEFERRED:
         deferred.dispatcher = _dispatcher(deferred.py_func, deferred.options)
     _LOADED = True
+    homes = {deferred.__module__ for deferred in _DEFERRED}  # a component of one's own, outside edmsim
     for name, module in list(sys.modules.items()):
-        if module is None or not (name == "edmsim" or name.startswith("edmsim.")):
+        if module is None or not (name == "edmsim" or name.startswith("edmsim.") or name in homes):
             continue
         namespace = vars(module)
         for key, value in list(namespace.items()):

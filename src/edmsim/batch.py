@@ -16,6 +16,7 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+from numba import get_num_threads
 
 from .experiments import Model, experiment_spec, system_of
 from .metrics import FLAG_METRICS, N_METRICS, SETTLING_BAND, metric_names
@@ -96,6 +97,7 @@ def simulate_batch(
         0.25,
         TRACE_ROWS,
         CHUNK_ROWS,
+        get_num_threads(),
         metrics,
         peaks,
         stats,

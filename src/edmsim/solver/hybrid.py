@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import njit, prange
 
 from edmsim._jit import inline, jit
 from edmsim.metrics import (
@@ -776,7 +776,7 @@ def _stream_pass(second, p, x0, t_end, dt_out, n_out, rtol, atol, max_step, max_
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def integrate_batch(
     p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, method, sel, initial, reference, band, level, tail,
-    trace_rows, chunk_rows, metrics, peaks, stats, status,
+    trace_rows, chunk_rows, threads, metrics, peaks, stats, status,
 ):
     """Run variant ``v`` (row ``p[v]``, start ``x0[v]``, duration ``t_end[v]``) in parallel
     over the cores and fill ``metrics[v]`` (N_METRICS), ``peaks[v]`` (the largest magnitude
@@ -790,13 +790,14 @@ def integrate_batch(
     into a whole trace, then :func:`~edmsim.metrics.step_metrics_kernel` on its signals. A
     longer one, so that memory does not grow with its length, is integrated twice with the
     same steps, ``chunk_rows`` rows at a time, each row fed to the first metrics pass and
-    then to the second (which needs the final value). Each thread takes every
-    ``get_num_threads()``-th variant and reuses its buffers from one to the next."""
+    then to the second (which needs the final value). The variants go to ``threads`` groups
+    (one per thread: every ``threads``-th variant), each reusing its buffers from one variant
+    to the next."""
     n = p.shape[0]
     n_rows = 1
     for v in range(n):
         n_rows = max(n_rows, output_rows(t_end[v], dt_out))
-    groups = min(n, get_num_threads())
+    groups = max(1, min(n, threads))
     for first in prange(groups):
         work = np.empty((N_WORK, N_STATES))
         mode = np.empty(max(N_MODES, 1), dtype=np.int64)
