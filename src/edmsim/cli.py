@@ -318,7 +318,8 @@ def simulate(
         except ParameterError as err:
             raise click.UsageError(f"--signals {signals!r}: {err}") from None
         pulse = system.process.model == "pulse" and experiment == "edm"
-        recorded = [*wanted, *EXPERIMENTS[experiment].metric_signals, *(_pulse_signals() if pulse else ())]
+        figure = ("motor_voltage_v",)  # the figure notes a motor voltage beyond the supply
+        recorded = [*wanted, *EXPERIMENTS[experiment].metric_signals, *figure, *(_pulse_signals() if pulse else ())]
     result = _run(system, experiment, model, solver, recorded)
     write_provenance(out, system)
     stem = f"{experiment}_{model}"
