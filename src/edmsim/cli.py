@@ -318,8 +318,9 @@ def simulate(
         except ParameterError as err:
             raise click.UsageError(f"--signals {signals!r}: {err}") from None
         pulse = system.process.model == "pulse" and experiment == "edm"
-        figure = ("motor_voltage_v",)  # the figure notes a motor voltage beyond the supply
-        recorded = [*wanted, *EXPERIMENTS[experiment].metric_signals, *figure, *(_pulse_signals() if pulse else ())]
+        supply_note = ("motor_voltage_v",)  # the figure notes a motor voltage beyond the supply
+        recorded = [*wanted, *EXPERIMENTS[experiment].metric_signals, *supply_note,
+                    *(_pulse_signals() if pulse else ())]
     result = _run(system, experiment, model, solver, recorded)
     write_provenance(out, system)
     stem = f"{experiment}_{model}"
