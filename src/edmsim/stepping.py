@@ -62,9 +62,11 @@ class RunSession:
         self._mode = np.zeros(max(n.n_modes, 1), np.int64)
         self._mem = np.zeros(max(n.n_memory, 1))
         self._g = np.zeros((n.module.N_GUARD_ROWS, max(n.n_guards, 1)))
-        self._row = np.zeros((1, n.n_signals))
+        self._out = np.zeros((n.n_signals, 1))  # the signals at time_s, a column
+        self._all = np.arange(n.n_signals)
+        self._sig = np.zeros((1, n.n_signals))
         self._stats = np.zeros(S.N_STATS, np.int64)
-        self._saved = (self._work.copy(), self._mode.copy(), self._mem.copy(), self._g.copy(), self._row.copy())
+        self._saved = (self._work.copy(), self._mode.copy(), self._mem.copy(), self._g.copy(), self._out.copy())
         self.reset(params, held)
 
     def reset(self, params: SystemParams, held: Mapping[int, float] | None = None) -> None:
@@ -83,7 +85,7 @@ class RunSession:
         if not self.system.module.start(self._work[0], self._mode, self._mem, self.p, self._g[1]):
             raise SimulationError("the initial modes cannot be made consistent with the state.")
         self.system.module.fresh_solver(self._work, min(params.solver.max_step_s, 1e-7))
-        self.system.module.record(0.0, self._work[0], self._mode, self._mem, self.p, self._row, 0)
+        self.system.module.emit(0.0, self._work[0], self._mode, self._mem, self.p, self._sig, self._all, self._out, 0)
 
     def retune(self, params: SystemParams) -> None:
         """Go on with ``params`` from the present state (the modes and memory as they are):
@@ -97,12 +99,12 @@ class RunSession:
         solver = self.params.solver
         t0 = self.time_s
         self._stats[:] = 0
-        state = (self._work, self._mode, self._mem, self._g, self._row)
+        state = (self._work, self._mode, self._mem, self._g, self._out)
         for saved, now in zip(self._saved, state, strict=True):
             np.copyto(saved, now)
         status = self.system.module.advance(
             self.p, t0, t_end_s, t_end_s, 1, solver.rtol, self._atol, solver.max_step_s, int(solver.max_steps),
-            S.METHODS[solver.method], self._row,
+            S.METHODS[solver.method], self._out, 0, 1, self._all, self._sig,
             self._stats, self._work, self._mode, self._mem, self._g, -1, True,
         )[0]
         if status != S.STATUS_OK:
@@ -115,12 +117,12 @@ class RunSession:
     @property
     def row(self) -> np.ndarray:
         """The signals at :attr:`time_s`, in the order of ``system.signal_names``."""
-        return self._row[0]
+        return self._out[:, 0]
 
     @property
     def signals(self) -> dict[str, float]:
         """The signals at :attr:`time_s`, by name."""
-        return dict(zip(self.system.signal_names, (float(v) for v in self._row[0]), strict=True))
+        return dict(zip(self.system.signal_names, (float(v) for v in self._out[:, 0]), strict=True))
 
     @property
     def state(self) -> dict[str, float]:
