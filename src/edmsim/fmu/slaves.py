@@ -76,6 +76,17 @@ class _Adapter:
     """The FMU script's module dict (the script sets it: ``script_namespace = globals()``)."""
     _failure: str | None = None
 
+    def _open(self, default_experiment: Any) -> FmuModel:
+        """Load the model from the FMU's resources and describe it (after the wrapper's own
+        ``__init__``); ``default_experiment`` is the FMI version's ``DefaultExperiment``."""
+        pin_module_dict(self.script_namespace)  # for the next instance
+        self.model = _load(getattr(self, "resources", None))
+        self.description = _description(self.model)
+        self.author = "edmsim"
+        spec = experiment_spec(self.model.experiment)
+        self.default_experiment = default_experiment(0.0, spec.duration_s(self.model.base), COMMUNICATION_STEP_S)
+        return self.model
+
     def _fail(self, err: BaseException) -> None:
         """Log ``err``'s sentence with the error status (once, however often it recurs)."""
         sentence = _sentence(err)
@@ -145,13 +156,7 @@ class Fmi2Adapter(_Adapter):
         from pythonfmu.default_experiment import DefaultExperiment
 
         super().__init__(**kwargs)
-        pin_module_dict(self.script_namespace)  # for the next instance
-        model = _load(getattr(self, "resources", None))
-        self.model = model
-        self.description = _description(model)
-        self.author = "edmsim"
-        spec = experiment_spec(model.experiment)
-        self.default_experiment = DefaultExperiment(0.0, spec.duration_s(model.base), COMMUNICATION_STEP_S)
+        model = self._open(DefaultExperiment)
         classes = {"real": Real, "integer": Integer, "boolean": Boolean}
         causality = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
                      "output": Fmi2Causality.output}
@@ -214,13 +219,7 @@ class Fmi3Adapter(_Adapter):
         from pythonfmu3.unit import Unit
 
         super().__init__(**kwargs)
-        pin_module_dict(self.script_namespace)  # for the next instance
-        model = _load(getattr(self, "resources", None))
-        self.model = model
-        self.description = _description(model)
-        self.author = "edmsim"
-        spec = experiment_spec(model.experiment)
-        self.default_experiment = DefaultExperiment(0.0, spec.duration_s(model.base), COMMUNICATION_STEP_S)
+        model = self._open(DefaultExperiment)
         self.time = 0.0
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,  # type: ignore[attr-defined]
                                        variability=Fmi3Variability.continuous, description="simulated time",
