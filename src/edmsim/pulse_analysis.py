@@ -259,8 +259,9 @@ def run_metrics(result: SimulationResult) -> dict[str, float]:
 
 
 def depth_trace(result: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
-    """A run's time and machined depth (the surface's recession), ``(time_s, depth_m)``."""
-    return result.time_s, -result["workpiece_position_m"]
+    """A run's time and machined depth (the surface's recession), ``(time_s, depth_m)``:
+    arrays of their own, since a view of a signal keeps the run's whole output block alive."""
+    return result.time_s.copy(), -result["workpiece_position_m"]
 
 
 def delay_law(params: SystemParams) -> tuple[Any | None, str]:
