@@ -432,7 +432,7 @@ def rank(
 _COLUMNS = (
     ("itae_m_s2", "ITAE (m s²)", 1.0, ".3g"),
     ("settling_time_s", "settling (ms)", 1e3, ".1f"),
-    ("overshoot_pct", "overshoot (%)", 1.0, ".2f"),
+    ("overshoot_pct", "stepinfo overshoot (%)", 1.0, ".2f"),
     ("steady_state_error_m", "steady error (µm)", 1e6, "+.2f"),
     ("tail_peak_to_peak_m", "end swing (µm)", 1e6, ".3f"),
     ("short_circuit_time_s", "short circuit (ms)", 1e3, ".1f"),
