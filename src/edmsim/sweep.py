@@ -665,15 +665,13 @@ def _probe_scheduler(scheduler: str, timeout: float) -> None:
         )
 
 
-def _run_on_cluster(
-    spec: SweepSpec, todo: Sequence[int], scheduler: str, connect_timeout: float = 10.0
-) -> Iterator[tuple[int, pd.DataFrame]]:
-    """One Dask task per chunk; results come back here as they finish. A task lost with
-    its worker is run again by the scheduler, and only its first result arrives.
-    Connecting (including the handshake) and waiting for a first worker each take at most
-    ``connect_timeout`` seconds, and happen at once, before the first result is asked for."""
+def connect_scheduler(scheduler: str, connect_timeout: float = 10.0) -> Any:
+    """A ``distributed.Client`` of the Dask scheduler at ``scheduler`` with at least one
+    worker; connecting (handshake included) and waiting for that worker each take at most
+    ``connect_timeout`` seconds, and any failure is one :class:`ParameterError` sentence.
+    Sweeps, tune and the machining benchmark connect through it."""
     import dask
-    from distributed import Client, KilledWorker, as_completed
+    from distributed import Client
 
     _probe_scheduler(scheduler, connect_timeout)
     try:
@@ -683,7 +681,7 @@ def _run_on_cluster(
         reason = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ParameterError(
             f"scheduler = {scheduler!r}: cannot connect to a Dask scheduler there within {connect_timeout:g} s "
-            f"({reason[:200]}); check the address and that the scheduler runs, or raise --connect-timeout."
+            f"({reason[:200]}); check the address and that the scheduler runs (sweep: or raise --connect-timeout)."
         ) from None
     try:
         client.wait_for_workers(1, timeout=connect_timeout)
@@ -691,8 +689,21 @@ def _run_on_cluster(
         client.close(timeout=connect_timeout)
         raise ParameterError(
             f"scheduler = {scheduler!r} has no workers (none joined within {connect_timeout:g} s): start some "
-            f"with `dask worker {scheduler} --nthreads 1`, or raise --connect-timeout."
+            f"with `dask worker {scheduler} --nthreads 1` (sweep: or raise --connect-timeout)."
         ) from None
+    return client
+
+
+def _run_on_cluster(
+    spec: SweepSpec, todo: Sequence[int], scheduler: str, connect_timeout: float = 10.0
+) -> Iterator[tuple[int, pd.DataFrame]]:
+    """One Dask task per chunk; results come back here as they finish. A task lost with
+    its worker is run again by the scheduler, and only its first result arrives.
+    Connecting (including the handshake) and waiting for a first worker each take at most
+    ``connect_timeout`` seconds, and happen at once, before the first result is asked for."""
+    from distributed import KilledWorker, as_completed
+
+    client = connect_scheduler(scheduler, connect_timeout)
 
     def results() -> Iterator[tuple[int, pd.DataFrame]]:
         try:

@@ -60,7 +60,8 @@ from ..experiments import simulate
 from ..params import ParameterError, SystemParams
 from ..pulse_analysis import STATE_NAMES, confidence_interval
 from ..result import SimulationError, SimulationResult, write_atomic, write_json
-from .compare import Contender, Scatter, perturbed_plants, signed_rank_holm
+from ..sweep import connect_scheduler
+from .compare import DRIVE_SCATTER, Contender, Scatter, perturbed_plants, signed_rank_holm
 from .tune import PENALTY, Bound, evolve
 
 __all__ = [
@@ -111,13 +112,7 @@ parameter's typical range (:mod:`edmsim.parameter_info`), with the PID's integra
 1e6 V/(m s) (the MRR-tuned PID of ``benchmarks/bench_adaptive_mrr.py`` has 2e5). Every
 preset value lies inside its range, so each tuning starts from its preset."""
 
-MACHINING_SCATTER: tuple[Scatter, ...] = (
-    Scatter("friction.coulomb_torque_nm", 0.7, 1.3),
-    Scatter("friction.breakaway_torque_nm", 0.7, 1.3),  # then raised to the Coulomb torque if below it
-    Scatter("motor.viscous_friction_nm_s_per_rad", 0.7, 1.3),
-    Scatter("drivetrain.screw_viscous_friction_nm_s_per_rad", 0.7, 1.3),
-    Scatter("backlash.half_width_rad", 1.0, 3.0),
-)
+MACHINING_SCATTER: tuple[Scatter, ...] = DRIVE_SCATTER
 """The evaluation plants: every friction of the drive ±30 % (Coulomb, breakaway, the motor's
 and the screw's viscous) and the backlash 1-3 times, each factor independent and uniform."""
 
@@ -227,14 +222,7 @@ def runner(workers: int | None = None, scheduler: str | None = None, *, progress
     """A :class:`Runner` over ``workers`` processes (default: the cores this process may use;
     1: in this process), or over the Dask cluster at ``scheduler``."""
     if scheduler is not None:
-        from distributed import Client
-
-        try:
-            client = Client(scheduler, set_as_default=False, timeout=10)
-        except (OSError, TimeoutError, ValueError) as err:
-            raise ParameterError(
-                f"scheduler = {scheduler!r}: cannot connect to a Dask scheduler there ({err})."
-            ) from None
+        client = connect_scheduler(scheduler)
         try:
             yield Runner(client.get_executor(pure=False), progress=progress)
         finally:

@@ -85,7 +85,8 @@ from ..result import SimulationResult, write_atomic, write_json
 from .tune import OBJECTIVES, PENALTY, Bound, TuneSpec, duration_path, tune, violations
 
 __all__ = [
-    "ALPHA", "CONTENDERS", "HORIZON_S", "OUTPUT_INTERVAL_S", "PLANT_SCATTER", "VALIDATION_CANDIDATES", "Contender",
+    "ALPHA", "CONTENDERS", "DRIVE_SCATTER", "HORIZON_S", "OUTPUT_INTERVAL_S", "PLANT_SCATTER",
+    "VALIDATION_CANDIDATES", "Contender",
     "Entry", "PairedTest", "Ranking", "Scatter", "Tuned", "compare_controllers", "control_costs", "evaluate",
     "paired_tests", "perturbed_plants", "rank", "reference_metrics", "run_compare", "signed_rank_holm",
     "tune_contender",
@@ -150,12 +151,18 @@ class Scatter:
     high: float
 
 
-PLANT_SCATTER: tuple[Scatter, ...] = (
+DRIVE_SCATTER: tuple[Scatter, ...] = (
     Scatter("friction.coulomb_torque_nm", 0.7, 1.3),
     Scatter("friction.breakaway_torque_nm", 0.7, 1.3),  # then raised to the Coulomb torque if below it
     Scatter("motor.viscous_friction_nm_s_per_rad", 0.7, 1.3),
     Scatter("drivetrain.screw_viscous_friction_nm_s_per_rad", 0.7, 1.3),
     Scatter("backlash.half_width_rad", 1.0, 3.0),
+)
+"""The drive's friction ±30 % (Coulomb, breakaway, the motor's and the screw's viscous) and
+its backlash 1-3 times: what the machining benchmark scatters."""
+
+PLANT_SCATTER: tuple[Scatter, ...] = (
+    *DRIVE_SCATTER,
     Scatter("dead_zone.half_width_v", 0.7, 1.3),
     Scatter("saturation.voltage_limit_v", 0.8, 1.2),
 )

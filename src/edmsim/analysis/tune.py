@@ -52,7 +52,7 @@ from ..params import ParameterError, SystemParams, block_fields
 from ..provenance import check_folder
 from ..result import SimulationResult, write_atomic, write_json
 from ..spec_tables import spec_base, spec_start, spec_table
-from ..sweep import MAX_CHUNK_SIZE, Uniform, check_run_count, parse_parameter
+from ..sweep import MAX_CHUNK_SIZE, Uniform, check_run_count, connect_scheduler, parse_parameter
 
 __all__ = ["OBJECTIVES", "PENALTY", "Bound", "TuneSpec", "TuneResult", "violations", "parse_tune_spec",
            "load_tune_spec", "tune", "run_tune", "evolve"]
@@ -360,16 +360,7 @@ def evolve(
 def tune(spec: TuneSpec, *, scheduler: str | None = None, progress: bool = False) -> TuneResult:
     """Run the optimisation of ``spec`` (here, or on the Dask ``scheduler``), then, with a
     ``validation_duration_s``, the validation of its best candidates on that horizon."""
-    client = None
-    if scheduler is not None:
-        from distributed import Client
-
-        try:
-            client = Client(scheduler, set_as_default=False, timeout=10)
-        except (OSError, TimeoutError, ValueError) as err:
-            raise ParameterError(
-                f"scheduler = {scheduler!r:.80}: cannot connect to a Dask scheduler there ({err})."
-            ) from None
+    client = None if scheduler is None else connect_scheduler(scheduler)
     try:
         evaluate = _Evaluator(spec, _local_runner(spec) if client is None else _dask_runner(spec, client))
         start = spec.start()
