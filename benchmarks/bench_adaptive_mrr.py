@@ -5,9 +5,9 @@ equal or lower short ratio, over at least 30 seeds of the pulse process, with th
 confidence interval of the difference excluding 0.
 
 Each controller machines the ``lee2016`` preset with ``process.model = "pulse"`` for 2 s
-(the machining API, :func:`edmsim.machining.machine`, from the 280 µm approach on), seeds
+(the machining API, :func:`edmsim.simulation.machining.machine`, from the 280 µm approach on), seeds
 100 .. 129 (the tuning below used seeds 0-2 only, so the benchmark seeds are fresh). MRR and
-short ratio per run come from :func:`edmsim.pulse_analysis.run_metrics`; the comparison is
+short ratio per run come from :func:`edmsim.studies.pulse_analysis.run_metrics`; the comparison is
 paired by seed (the same random streams), with Student-t 95 % intervals of the mean paired
 difference from :func:`scipy.stats.ttest_rel` and :func:`scipy.stats.ttest_1samp`.
 
@@ -45,9 +45,10 @@ from scipy import stats
 
 import edmsim
 from edmsim.components.process.equations import removal_rate_m3_s
-from edmsim.machining import machine
-from edmsim.params import PlausibilityWarning, SystemParams
-from edmsim.pulse_analysis import run_metrics
+from edmsim.config.blocks import SystemParams
+from edmsim.errors import PlausibilityWarning
+from edmsim.simulation.machining import machine
+from edmsim.studies.pulse_analysis import run_metrics
 
 DURATION_S = 2.0
 SEEDS = range(100, 130)

@@ -26,8 +26,8 @@ import time
 import numpy as np
 
 import edmsim
-from edmsim.batch import simulate_batch
-from edmsim.experiments import system_of
+from edmsim.simulation.batch import simulate_batch
+from edmsim.simulation.experiments import system_of
 
 
 def workloads() -> dict[str, edmsim.SystemParams]:

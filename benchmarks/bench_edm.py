@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable
 
 import edmsim
-from edmsim.experiments import system_for
+from edmsim.simulation.experiments import system_for
 from edmsim.solver.reference import solve_reference
 
 _FRESH = (

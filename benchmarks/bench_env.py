@@ -1,4 +1,4 @@
-"""Stepping throughput: environment steps per second of ``edmsim.envs.EDMGapEnv`` (one
+"""Stepping throughput: environment steps per second of ``edmsim.simulation.envs.EDMGapEnv`` (one
 environment), of ``EDMGapVectorEnv`` (copies in one compiled parallel call), and, side by
 side, of the step a user would otherwise write: SciPy ``solve_ivp`` (RK45, the same
 tolerances) over one control period on the same compiled right-hand side, with the modes
@@ -15,7 +15,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import edmsim
-from edmsim.envs import EDMGapEnv, EDMGapVectorEnv
+from edmsim.simulation.envs import EDMGapEnv, EDMGapVectorEnv
 
 STEPS = 5000
 

@@ -63,8 +63,8 @@ from numba import njit
 from scipy.integrate import solve_ivp
 
 import edmsim
-from edmsim.batch import simulate_batch
-from edmsim.experiments import system_for
+from edmsim.simulation.batch import simulate_batch
+from edmsim.simulation.experiments import system_for
 from edmsim.solver.reference import solve_reference
 
 DURATIONS_S = (0.2, 2.0, 20.0)
@@ -269,7 +269,7 @@ _CHILD = """
 import time
 t0, w0 = time.process_time(), time.perf_counter()
 import edmsim
-from edmsim.experiments import system_for
+from edmsim.simulation.experiments import system_for
 p = edmsim.lee2016()
 s = system_for("servo")
 s.run(s.pack(p), 0.2, p.solver)

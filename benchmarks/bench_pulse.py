@@ -20,7 +20,7 @@ import sys
 import time
 
 import edmsim
-from edmsim.params import SystemParams
+from edmsim.config.blocks import SystemParams
 
 
 def cpu_time(params: SystemParams) -> tuple[float, edmsim.SimulationResult]:

@@ -1,7 +1,7 @@
 """Sweep throughput and peak memory: a Kp x Coulomb grid on the 0.2 s nonlinear servo.
 
 Side by side in one run: the raw batch API on the first chunk's variants, and the whole
-sweep (chunks, parquet, NetCDF, figure) through ``edmsim.sweep.run_sweep``; peak resident
+sweep (chunks, parquet, NetCDF, figure) through ``edmsim.studies.sweep.run_sweep``; peak resident
 memory is read from the operating system after each phase, to show that it does not grow
 with the number of variants (metrics stream out chunk by chunk).
 
@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 import edmsim
-from edmsim.batch import simulate_batch
-from edmsim.sweep import load_sweep_spec, run_chunk, run_sweep
+from edmsim.simulation.batch import simulate_batch
+from edmsim.studies.sweep import load_sweep_spec, run_chunk, run_sweep
 
 SPEC = """
 [sweep]

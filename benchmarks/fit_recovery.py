@@ -116,7 +116,7 @@ def write_data(seed: int, folder: Path) -> dict[str, Any]:
 
 def run_seed(seed: int) -> dict[str, Any]:
     """Fit seed ``seed``'s data from the preset; the truth, the estimates and intervals, χ²/dof."""
-    from edmsim.analysis.fit import fit_traces, parse_fit_spec
+    from edmsim.studies.fit import fit_traces, parse_fit_spec
 
     with tempfile.TemporaryDirectory() as tmp:
         doc = write_data(seed, Path(tmp))

@@ -10,13 +10,13 @@ preset's. It prints the fit and the law against every mode, calibrated and as in
 
 Why a script and not an ``edmsim fit`` spec: that command's targets are metrics of runs of
 the paper's experiments, and a crater volume belongs to one discharge, with no run to
-simulate (edmsim.analysis.craters says the same).
+simulate (edmsim.studies.craters says the same).
 """
 
 from __future__ import annotations
 
 import edmsim
-from edmsim.analysis.craters import crater_table, fit_removal_constant
+from edmsim.studies.craters import crater_table, fit_removal_constant
 
 
 def main() -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import edmsim
-from edmsim.report import MODELS, findings
+from edmsim.reporting.report import MODELS, findings
 
 GOLDEN = Path(__file__).resolve().parents[1] / "tests" / "golden" / "lee2016.json"
 SAFETY = 10.0

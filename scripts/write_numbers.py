@@ -151,7 +151,7 @@ def timing(work: Path, name: str) -> dict[str, Any]:
 
 
 def _write_text(path: Path, text: str) -> None:
-    from edmsim.result import write_atomic
+    from edmsim.io.files import write_atomic
 
     write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
@@ -686,9 +686,9 @@ def preset() -> Preset:
     """The constants, from the preset's values by the model's equations (docs/guide/model.md)."""
     import edmsim
     from edmsim.components.controllers.pid import PIDParams
-    from edmsim.components.gap_sensor import reference_gap_m
+    from edmsim.components.process.equations import reference_gap_m
     from edmsim.components.servo_drive import input_range_v
-    from edmsim.experiments import FIG12_LEVEL_M
+    from edmsim.simulation.experiments import FIG12_LEVEL_M
 
     p = edmsim.lee2016()
     m, d, pr, pid = p.motor, p.drivetrain, p.process, p.controller
@@ -837,7 +837,7 @@ def _case_rows(work: Path) -> list[tuple[str, str, Search | None, int]]:
 
 def _candidate_toml(search: Search, work: Path, row: int) -> str:
     """A candidate of ``search`` as a parameter file: its run's ``fitted.toml`` with the candidate's values."""
-    from edmsim.config import load_config, to_toml
+    from edmsim.config.toml import load_config, to_toml
 
     folder = "findings1" if search.spec == FINDINGS_SPEC else "findings2"
     base = load_config(work / folder / "fitted.toml")

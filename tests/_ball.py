@@ -4,7 +4,7 @@ answer (free fall between impacts, v -> -e v at each impact)."""
 
 from __future__ import annotations
 
-from edmsim._jit import jit
+from edmsim.compiler.jit import jit
 from edmsim.components.base import Component, Guard, Mode, Signal, State
 
 GRAVITY_M_S2 = 9.81

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 
-from edmsim._jit import jit
+from edmsim.compiler.jit import jit
 from edmsim.components.base import Component, Signal, State
 
 LAMBDA_PER_S = -1.0e5

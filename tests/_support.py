@@ -12,9 +12,9 @@ import math
 import numpy as np
 
 from edmsim import SystemParams
-from edmsim.experiments import system_for
+from edmsim.engine.system import KernelRun
+from edmsim.simulation.experiments import system_for
 from edmsim.solver.status import STATUS_OK
-from edmsim.system import KernelRun
 
 
 def solver(params: SystemParams, **changes: float):

@@ -6,7 +6,7 @@ release are kept), so the path, and every step up to the touch, is the free osci
 
 from __future__ import annotations
 
-from edmsim._jit import jit
+from edmsim.compiler.jit import jit
 from edmsim.components.base import Component, Guard, Mode, Signal, State
 
 AMPLITUDE_M = 1.0

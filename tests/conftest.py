@@ -8,7 +8,7 @@ import pytest
 from hypothesis import settings
 
 from edmsim import SystemParams, lee2016
-from edmsim.parameter_info import _WARNED
+from edmsim.parameters.info import _WARNED
 
 # numba-compiled scalars are fast: many examples, no per-example deadline (the first call
 # may compile), and no example database written into the working tree

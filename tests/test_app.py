@@ -40,8 +40,8 @@ from edmsim.app import (
     slider_value,
 )
 from edmsim.cli import main
-from edmsim.components.gap_sensor import reference_gap_m
-from edmsim.report import format_metric
+from edmsim.components.process.equations import reference_gap_m
+from edmsim.reporting.report import format_metric
 
 
 @pytest.fixture(scope="module")

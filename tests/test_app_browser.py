@@ -24,7 +24,7 @@ import pytest
 
 from edmsim import SystemParams, load_config, simulate
 from edmsim.app import build_params, page_params
-from edmsim.units import display
+from edmsim.parameters.units import display
 
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 _MISSING = [name for name, path in (("chromium", CHROMIUM), ("chromium-driver", DRIVER)) if path is None]

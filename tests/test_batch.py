@@ -9,7 +9,7 @@ import pytest
 
 import edmsim
 from edmsim import batch
-from edmsim.batch import simulate_batch
+from edmsim.simulation.batch import simulate_batch
 
 
 def _same(single: float | bool | None, batch: object) -> bool:
@@ -77,7 +77,7 @@ def test_batch_memory_does_not_grow_with_the_trace_length() -> None:
 
     code = (
         "import resource, edmsim\n"
-        "from edmsim.batch import simulate_batch\n"
+        "from edmsim.simulation.batch import simulate_batch\n"
         "p = edmsim.lee2016().with_values({'experiment.servo_duration_s': 2.0, 'solver.output_interval_s': %r})\n"
         "simulate_batch([p, p], 'servo')\n"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 import edmsim
 from edmsim import batch
 from edmsim.components.controllers import CONTROLLERS
-from edmsim.metrics import FLAG_METRICS
+from edmsim.solver.metrics import FLAG_METRICS
 
 COMPOSITIONS = [
     ("open-loop", "pid", "average"),

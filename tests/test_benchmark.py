@@ -1,4 +1,4 @@
-"""The machining benchmark (``edmsim.analysis.benchmark``): its measures agree with the
+"""The machining benchmark (``edmsim.studies.benchmark``): its measures agree with the
 pulse analysis and with each other (MRR = depth rate x electrode area); its confidence
 ellipse covers the true mean as often as it says; a controller equal to the PID is never
 declared different, and over many null benchmarks the Holm-corrected family errs at most
@@ -19,7 +19,9 @@ from click.testing import CliRunner
 from matplotlib.path import Path as Polygon
 
 from edmsim import SystemParams, simulate
-from edmsim.analysis.benchmark import (
+from edmsim.cli import main
+from edmsim.errors import ParameterError
+from edmsim.studies.benchmark import (
     BASELINE,
     MACHINING_SCATTER,
     MEASURES,
@@ -33,9 +35,7 @@ from edmsim.analysis.benchmark import (
     runner,
     verdict,
 )
-from edmsim.cli import main
-from edmsim.params import ParameterError
-from edmsim.pulse_analysis import run_metrics
+from edmsim.studies.pulse_analysis import run_metrics
 
 _PULSE = {"process.model": "pulse", "solver.output_interval_s": 1e-4, "experiment.edm_duration_s": 0.3,
           "pulse.seed": 4}

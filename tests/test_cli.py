@@ -17,8 +17,8 @@ from click.testing import CliRunner, Result
 import edmsim
 from edmsim import lee2016, load_config
 from edmsim.cli import main
-from edmsim.parameter_info import _WARNED
-from edmsim.report import findings, format_metric
+from edmsim.parameters.info import _WARNED
+from edmsim.reporting.report import findings, format_metric
 
 MOTION_COLUMNS = [
     "time_s",
@@ -239,7 +239,7 @@ def test_the_edm_overshoot_leads_past_the_reference_gap_and_each_failed_finding_
     nonlinear run goes several µm past a 21 µm gap); stepinfo's, over the 259 µm travel,
     follows it under its own name. Each finding that does not hold points to its reason
     from the calibration search."""
-    from edmsim.components.gap_sensor import reference_gap_m
+    from edmsim.components.process.equations import reference_gap_m
 
     metrics = json.loads((reproduced / "metrics.json").read_text(encoding="utf-8"))["edm"]
     for run in metrics.values():

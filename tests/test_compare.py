@@ -1,4 +1,4 @@
-"""The controller comparison (``edmsim.analysis.compare``): effort and chattering measure
+"""The controller comparison (``edmsim.studies.compare``): effort and chattering measure
 what they say on a known waveform; a contender is judged on its runs on the nonlinear
 plant only, so one that short-circuits there never wins whatever its tuning said; with no
 admissible contender the verdict names no winner; the paired test gives the exact
@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from edmsim import SystemParams
-from edmsim.analysis.compare import (
+from edmsim.simulation.batch import simulate_batch
+from edmsim.studies.compare import (
     CONTENDERS,
     PLANT_SCATTER,
     Entry,
@@ -32,8 +33,7 @@ from edmsim.analysis.compare import (
     reference_metrics,
     run_compare,
 )
-from edmsim.analysis.tune import violations
-from edmsim.batch import simulate_batch
+from edmsim.studies.tune import violations
 
 
 class _Trace:

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from edmsim import ParameterError, SystemParams, lee2016, simulate
 from edmsim.components.controllers.compensated_pid import compensation
 from edmsim.components.nonlinearities import dead_zone
-from edmsim.experiments import system_for
+from edmsim.simulation.experiments import system_for
 
 KIND = {"controller.kind": "compensated_pid"}
 

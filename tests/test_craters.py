@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from edmsim import SystemParams
-from edmsim.analysis.craters import CALIBRATION_MODES, crater_table, crater_volume_m3, fit_removal_constant
 from edmsim.data import sparc_craters
-from edmsim.params import ParameterError
+from edmsim.errors import ParameterError
+from edmsim.studies.craters import CALIBRATION_MODES, crater_table, crater_volume_m3, fit_removal_constant
 
 
 def test_the_shipped_table_is_sparcs_half_ellipsoid_volumes() -> None:

@@ -12,8 +12,8 @@ from numpy.polynomial import polynomial as P
 import edmsim
 from edmsim import EXPERIMENTS, ParameterError, SimulationError, SystemParams, lee2016, simulate
 from edmsim.components.controllers import CONTROLLERS, controller_label
-from edmsim.experiments import ideal_open_loop_speed_rad_s, system_for
-from edmsim.plotting import plot_tracked
+from edmsim.reporting.plotting import plot_tracked
+from edmsim.simulation.experiments import ideal_open_loop_speed_rad_s, system_for
 
 MODELS = ("linear", "nonlinear")
 

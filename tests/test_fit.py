@@ -1,4 +1,4 @@
-"""Calibration (``edmsim.analysis.fit``): least squares recovers known plant parameters from
+"""Calibration (``edmsim.studies.fit``): least squares recovers known plant parameters from
 noisy synthetic traces within the uncertainty it reports, flags a parameter the data cannot
 see, the target search finds the analytic answer and reports targets that cannot hold
 together, the files it writes are accepted by ``simulate --config``, and bad specs are
@@ -18,7 +18,9 @@ import pytest
 from click.testing import CliRunner
 
 from edmsim import ParameterError, lee2016, load_config, simulate
-from edmsim.analysis.fit import (
+from edmsim.cli import main
+from edmsim.simulation.batch import simulate_batch
+from edmsim.studies.fit import (
     TraceFit,
     fit_targets,
     fit_traces,
@@ -27,9 +29,7 @@ from edmsim.analysis.fit import (
     simulate_data_set,
     target_report,
 )
-from edmsim.analysis.fit.output import summary
-from edmsim.batch import simulate_batch
-from edmsim.cli import main
+from edmsim.studies.fit.output import summary
 
 TRUTH = {
     "friction.coulomb_torque_nm": 2.5e-3,
@@ -560,7 +560,7 @@ def test_max_evaluations_counts_every_simulation_of_the_fit(traces: Path, monkey
     Jacobians, the step check, profiles and the suggestion together stay within it (each
     evaluation simulates both data sets once), the count reported is the count made, and a
     budget that runs out is reported with the stage where it did."""
-    from edmsim.analysis.fit import traces as trace_module
+    from edmsim.studies.fit import traces as trace_module
 
     calls = []
     real = trace_module.simulate_data_set
@@ -636,7 +636,7 @@ def test_the_suggested_command_makes_the_breakaway_identifiable(tmp_path: Path) 
     assert suggestion is not None and "friction.breakaway_torque_nm" in suggestion.parameters
     path = "friction.breakaway_torque_nm"
     assert suggestion.standard_errors_with[path] < 0.1 * suggestion.standard_errors_now[path]
-    from edmsim.analysis.fit.spec import DataSet
+    from edmsim.studies.fit.spec import DataSet
 
     command = pd.read_csv(tmp_path / "out" / "suggested_command.csv")  # what the user plays on the drive
     time_s, command_v = command["time_s"].to_numpy(), command["voltage_cmd_v"].to_numpy()
@@ -706,8 +706,8 @@ def test_runs_that_fail_wall_off_their_region_and_the_fit_still_finds_the_truth(
     """A run that fails at the solver costs a fixed large residual on every sample: with
     every run above 3.5 mN m of Coulomb friction failing, the fit keeps out of there and
     still recovers the 2.5 mN m that made the data, inside its interval."""
-    from edmsim.analysis.fit import traces as trace_module
-    from edmsim.result import SimulationError
+    from edmsim.errors import SimulationError
+    from edmsim.studies.fit import traces as trace_module
 
     real = trace_module.simulate_data_set
 

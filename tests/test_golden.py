@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 import edmsim
-from edmsim.report import MODELS, findings
+from edmsim.reporting.report import MODELS, findings
 
 GOLDEN = Path(__file__).resolve().parent / "golden" / "lee2016.json"
 REGENERATE = "if the change is meant, run scripts/regenerate_golden.py and say why in the commit"

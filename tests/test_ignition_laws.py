@@ -13,8 +13,8 @@ from scipy import optimize, stats
 from edmsim import SystemParams
 from edmsim.components.process import pulse
 from edmsim.components.process.equations import ignition_delay_s
-from edmsim.params import ParameterError
-from edmsim.pulse_analysis import pulse_train
+from edmsim.errors import ParameterError
+from edmsim.studies.pulse_analysis import pulse_train
 
 CLEAN = {"process.model": "pulse", "pulse.debris_enabled": False, "pulse.arcs_enabled": False, "pulse.seed": 5}
 PULSES = 20000

@@ -1,4 +1,4 @@
-"""The compile cache of generated kernels (``edmsim.kernel_cache``, issue 21 A): a damaged
+"""The compile cache of generated kernels (``edmsim.compiler.kernel_cache``, issue 21 A): a damaged
 module is rewritten, the fallback folder is private or refused, a full disk costs only the
 caching, a read-only cache is read and nothing is written anywhere, and ``edmsim cache``
 shows and clears entries (stale ones pruned), never outside the folder nor through a link."""
@@ -23,16 +23,18 @@ import pytest
 from click.testing import CliRunner
 
 from edmsim import ParameterError
-from edmsim import kernel_cache as kc
+from edmsim.compiler import cache_folder as cf
+from edmsim.compiler import kernel_cache as kc
 from edmsim.cli import main
-from edmsim.kernel_cache import CacheFolder, CacheWarning, cache_folder, load_module, module_name, sources_digest
+from edmsim.compiler.cache_folder import CacheFolder, CacheWarning, cache_folder, sources_digest
+from edmsim.compiler.kernel_cache import load_module, module_name
 
 pytestmark = pytest.mark.robustness
 
 
 def tiny(tag: str = "") -> str:
     """A small generated module: one compiled function (quick to compile), unique per call."""
-    return (f'"""A test kernel ({tag or uuid.uuid4().hex})."""\n\nfrom edmsim._jit import jit\n\n\n'
+    return (f'"""A test kernel ({tag or uuid.uuid4().hex})."""\n\nfrom edmsim.compiler.jit import jit\n\n\n'
             "@jit\ndef plus_one(x):\n    return x + 1.0\n")
 
 
@@ -44,11 +46,12 @@ def cache_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]
     (tmp_path / "tmp").mkdir()
     monkeypatch.setenv("EDMSIM_CACHE_DIR", str(folder))
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
-    for name in ("_WARNED", "_MARKED", "_UNWRITABLE"):
-        monkeypatch.setattr(kc, name, set())
-    kc._folder_for.cache_clear()
+    for name in ("_WARNED", "_UNWRITABLE"):
+        monkeypatch.setattr(cf, name, set())
+    monkeypatch.setattr(kc, "_MARKED", set())
+    cf._folder_for.cache_clear()
     yield folder
-    kc._folder_for.cache_clear()
+    cf._folder_for.cache_clear()
 
 
 def fresh(module_file: str) -> None:
@@ -200,7 +203,7 @@ def test_simulate_goes_on_uncached_when_the_cache_disk_is_full(tmp_path: Path) -
 
 READ_ONLY_RUN = """
 import json, sys, warnings
-from edmsim.kernel_cache import load_module
+from edmsim.compiler.kernel_cache import load_module
 
 with warnings.catch_warnings(record=True) as seen:
     warnings.simplefilter("always")
@@ -326,7 +329,7 @@ def test_stale_entries_unused_for_a_day_are_pruned_when_a_kernel_is_written(cach
     paths = _stock(cache_dir, tmp_path / "outside")
     recent = cache_dir / "edmsim-numba" / "0123456789ab" / ".last-used"  # another version, still in use
     recent.touch()
-    old = time.time() - 2 * kc.PRUNE_AFTER_S
+    old = time.time() - 2 * cf.PRUNE_AFTER_S
     for key in ("earlier module", "earlier data", "stale module", "stale index", "stale temporary"):
         os.utime(paths[key], (old, old))
     numba_folder = cache_dir / "edmsim-numba" / "0123456789ab"
@@ -355,7 +358,7 @@ def test_a_read_only_folder_is_said_once_and_a_kernel_it_lacks_runs_from_memory(
     cache_dir: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     cache_dir.mkdir()
-    monkeypatch.setattr(kc, "_can_write", lambda folder: False)  # as a folder without write permission
+    monkeypatch.setattr(cf, "_can_write", lambda folder: False)  # as a folder without write permission
     with pytest.warns(CacheWarning) as seen:
         assert cache_folder() == CacheFolder(cache_dir, False)
         module = load_module(tiny())
@@ -377,10 +380,10 @@ def test_a_recompiled_kernel_refreshes_its_cache_entry(cache_dir: Path) -> None:
 def test_the_cache_folder_follows_xdg_cache_home_then_home(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.delenv("EDMSIM_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert kc.kernel_cache_dir() == tmp_path / "xdg" / "edmsim"
+    assert cf.kernel_cache_dir() == tmp_path / "xdg" / "edmsim"
     monkeypatch.delenv("XDG_CACHE_HOME")
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
-    assert kc.kernel_cache_dir() == tmp_path / "home" / ".cache" / "edmsim"
+    assert cf.kernel_cache_dir() == tmp_path / "home" / ".cache" / "edmsim"
 
 
 def test_a_fallback_folder_that_cannot_be_made_is_one_sentence(cache_dir: Path, tmp_path: Path,

@@ -1,4 +1,4 @@
-"""python-control interop (``edmsim.analysis.linearize``): the linear closed loop equals
+"""python-control interop (``edmsim.studies.linearize``): the linear closed loop equals
 edmsim's linear servo, the analytic describing functions equal python-control's numerical
 ones, the EDM loop linearised about the reference gap follows edmsim's linear EDM run to
 within the curvature of eqs. (5)-(7), the nlsys plant follows edmsim's nonlinear open loop,
@@ -13,7 +13,8 @@ import pytest
 
 import edmsim
 from edmsim import ParameterError, SystemParams
-from edmsim.analysis.linearize import (
+from edmsim.components.process.equations import gap_voltage_v, reference_gap_m, reference_voltage_v
+from edmsim.studies.linearize import (
     BacklashNonlinearity,
     DeadZoneNonlinearity,
     FrictionNonlinearity,
@@ -21,8 +22,6 @@ from edmsim.analysis.linearize import (
     predict_limit_cycles,
     to_nlsys,
 )
-from edmsim.components.gap_sensor import reference_gap_m, reference_voltage_v
-from edmsim.components.process.equations import gap_voltage_v
 
 
 def test_the_linear_closed_loop_equals_edmsims_linear_servo(preset: SystemParams) -> None:

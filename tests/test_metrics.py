@@ -9,7 +9,7 @@ import pytest
 
 import edmsim
 from edmsim.components.servo_drive import ST_BLOCKED
-from edmsim.metrics import step_metrics
+from edmsim.solver.metrics import step_metrics
 
 TAU = 2e-3
 

@@ -91,7 +91,7 @@ def _tiny_spec(source: str, target: Path, changes: dict[str, str]) -> Path:
 def tiny_work(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The outputs of every run the blocks read, from tiny budgets and short horizons."""
     import edmsim
-    from edmsim.analysis.compare import run_compare
+    from edmsim.studies.compare import run_compare
 
     work = tmp_path_factory.mktemp("numbers")
     specs = tmp_path_factory.mktemp("specs")

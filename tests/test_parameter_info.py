@@ -1,4 +1,4 @@
-"""``edmsim.parameter_info``: one entry for every field of every block, each range consistent
+"""``edmsim.parameters.info``: one entry for every field of every block, each range consistent
 with what the block allows, and the lee2016 preset inside every typical range."""
 
 from __future__ import annotations
@@ -19,16 +19,11 @@ from edmsim import SystemParams, lee2016, parse_config, to_toml
 from edmsim.cli import main
 from edmsim.components.controllers import CONTROLLERS
 from edmsim.components.process.equations import gap_for_ignition_delay_m, gap_voltage_v, ignition_delay_s
-from edmsim.parameter_info import (
-    ParameterInfo,
-    PlausibilityWarning,
-    all_parameter_info,
-    format_value,
-    parameter_info,
-)
-from edmsim.params import BLOCKS, ParameterError, matched_control_gain_m_per_v
-from edmsim.provenance import check_folder, write_provenance
-from edmsim.sweep import load_sweep_spec
+from edmsim.config.blocks import BLOCKS, matched_control_gain_m_per_v
+from edmsim.errors import ParameterError, PlausibilityWarning
+from edmsim.io.provenance import check_folder, write_provenance
+from edmsim.parameters.info import ParameterInfo, all_parameter_info, format_value, parameter_info
+from edmsim.studies.sweep import load_sweep_spec
 
 
 def _all_fields() -> dict[str, dataclasses.Field[object]]:

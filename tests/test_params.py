@@ -10,7 +10,7 @@ import math
 import pytest
 
 from edmsim import ParameterError, SystemParams
-from edmsim.params import BLOCKS
+from edmsim.config.blocks import BLOCKS
 
 # What physics requires of every numeric field: "positive" (> 0: a resistance, an
 # inertia, a time constant that is divided by, ...) or "non-negative" (>= 0: a loss

@@ -9,8 +9,7 @@ import pytest
 from _support import equivalent_inertia_kg_m2
 
 from edmsim import PRESETS, ParameterError, SystemParams, get_preset, lee2016
-from edmsim.components.gap_sensor import reference_gap_m, reference_voltage_v
-from edmsim.components.process.equations import gap_voltage_v, ignition_delay_s
+from edmsim.components.process.equations import gap_voltage_v, ignition_delay_s, reference_gap_m, reference_voltage_v
 
 PAPER_START_GAP_M = 280e-6  # Lee et al. 2016, section 3
 PAPER_REFERENCE_DELAY_S = 2.0e-6  # Fig. 12

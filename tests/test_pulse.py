@@ -10,12 +10,11 @@ import pytest
 from scipy import stats
 
 from edmsim import SystemParams, simulate
-from edmsim.components.gap_sensor import reference_gap_m
 from edmsim.components.process import pulse
-from edmsim.components.process.equations import gap_voltage_v, ignition_delay_s, removal_rate_m3_s
+from edmsim.components.process.equations import gap_voltage_v, ignition_delay_s, reference_gap_m, removal_rate_m3_s
 from edmsim.components.process.rng import splitmix64, uniform
-from edmsim.params import ParameterError
-from edmsim.pulse_analysis import confidence_interval, pulse_train
+from edmsim.errors import ParameterError
+from edmsim.studies.pulse_analysis import confidence_interval, pulse_train
 
 CLEAN = {"pulse.arcs_enabled": False, "pulse.debris_enabled": False}
 
@@ -157,7 +156,7 @@ def test_pulse_parameters_are_validated(preset: SystemParams) -> None:
 def test_pulse_block_round_trips_through_toml(preset: SystemParams) -> None:
     import tomllib
 
-    from edmsim.config import parse_config, to_toml
+    from edmsim.config.toml import parse_config, to_toml
 
     params = preset.with_values({"process.model": "pulse", "pulse.seed": 42, "pulse.delay_law": "weibull"})
     assert parse_config(tomllib.loads(to_toml(params))) == params
@@ -177,7 +176,7 @@ def test_reruns_are_bitwise_identical_and_seeds_differ(short_pulse: SystemParams
 
 
 def test_batch_rows_equal_single_runs_for_the_pulse_model(short_pulse: SystemParams) -> None:
-    from edmsim.batch import simulate_batch
+    from edmsim.simulation.batch import simulate_batch
 
     variants = [short_pulse.with_values({"pulse.seed": s}) for s in (1, 2)]
     table = simulate_batch(variants, "edm")

@@ -8,8 +8,8 @@ import pandas as pd
 import pytest
 
 from edmsim import SystemParams, simulate
-from edmsim.params import ParameterError
-from edmsim.pulse_analysis import (
+from edmsim.errors import ParameterError
+from edmsim.studies.pulse_analysis import (
     classify_pulse,
     confidence_interval,
     monte_carlo,
@@ -112,7 +112,7 @@ def test_monte_carlo_over_seeds_gives_intervals_that_hold_each_run(preset: Syste
 
 
 def test_seed_sweep_writes_confidence_intervals(tmp_path, preset: SystemParams) -> None:
-    from edmsim.sweep import run_sweep
+    from edmsim.studies.sweep import run_sweep
 
     spec = tmp_path / "seeds.toml"
     spec.write_text(
@@ -133,7 +133,7 @@ def test_seed_sweep_writes_confidence_intervals(tmp_path, preset: SystemParams) 
 
 
 def test_seed_axis_must_be_whole_numbers_on_a_grid(tmp_path) -> None:
-    from edmsim.sweep import load_sweep_spec
+    from edmsim.studies.sweep import load_sweep_spec
 
     spec = tmp_path / "bad.toml"
     spec.write_text('[sweep]\nexperiment = "edm"\nmethod = "grid"\n[parameters]\n'

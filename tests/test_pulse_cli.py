@@ -12,9 +12,9 @@ from click.testing import CliRunner
 
 from edmsim import SystemParams
 from edmsim.cli import main
-from edmsim.config import to_toml
-from edmsim.machining import machine
-from edmsim.params import ParameterError
+from edmsim.config.toml import to_toml
+from edmsim.errors import ParameterError
+from edmsim.simulation.machining import machine
 
 
 @pytest.fixture
@@ -96,7 +96,7 @@ def test_machine_result_may_hold_more_rows_than_the_preset_output_allows(preset:
     exceed the 10-million-row limit of a parameter file: the result carries its own solver."""
     import warnings
 
-    from edmsim.parameter_info import PlausibilityWarning
+    from edmsim.errors import PlausibilityWarning
 
     with warnings.catch_warnings():  # finer rows than usual, on purpose
         warnings.simplefilter("ignore", PlausibilityWarning)

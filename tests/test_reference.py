@@ -10,7 +10,7 @@ from _support import column, run, touching_start
 
 from edmsim import SystemParams
 from edmsim.components.servo_drive import ST_BLOCKED
-from edmsim.experiments import system_for
+from edmsim.simulation.experiments import system_for
 from edmsim.solver.reference import solve_reference
 
 INTERVAL_S = 1e-4

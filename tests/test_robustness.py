@@ -22,14 +22,14 @@ import pytest
 from click.testing import CliRunner, Result
 
 import edmsim
-import edmsim.sweep
+import edmsim.studies.sweep
 from edmsim import ParameterError, lee2016
-from edmsim.batch import simulate_batch
 from edmsim.cli import main
-from edmsim.config import load_config, to_toml
-from edmsim.report import findings
-from edmsim.result import OutputPathError, write_atomic, write_json
-from edmsim.sweep import chunk_path, parse_sweep_spec, run_sweep
+from edmsim.config.toml import load_config, to_toml
+from edmsim.io.files import OutputPathError, write_atomic, write_json
+from edmsim.reporting.report import findings
+from edmsim.simulation.batch import simulate_batch
+from edmsim.studies.sweep import chunk_path, parse_sweep_spec, run_sweep
 
 pytestmark = pytest.mark.robustness
 
@@ -181,7 +181,7 @@ def test_stale_temp_files_of_a_killed_run_are_removed_and_nothing_else(tmp_path:
 KILLED_MID_WRITE = """
 import os, signal, sys
 from pathlib import Path
-from edmsim.result import write_atomic
+from edmsim.simulation.result import write_atomic
 
 def write(tmp):
     tmp.write_text("half a trace", encoding="utf-8")
@@ -522,7 +522,7 @@ def test_a_complete_sweep_does_not_contact_the_scheduler(
 ) -> None:
     source, table = finished_sweep
     out = copy_sweep(source, tmp_path / "out")
-    monkeypatch.setattr(edmsim.sweep, "_run_on_cluster", lambda *a, **k: pytest.fail("contacted the scheduler"))
+    monkeypatch.setattr(edmsim.studies.sweep, "_run_on_cluster", lambda *a, **k: pytest.fail("contacted the scheduler"))
     start = time.monotonic()
     run_sweep(out / "spec.toml", out, scheduler="tcp://127.0.0.1:9", progress=False)
     assert time.monotonic() - start < 20
@@ -533,7 +533,7 @@ def test_connect_timeout_option_reaches_the_sweep_and_is_checked(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     seen = {}
-    monkeypatch.setattr(edmsim.sweep, "run_sweep", lambda spec, out, **kw: seen.update(kw) or out)
+    monkeypatch.setattr(edmsim.studies.sweep, "run_sweep", lambda spec, out, **kw: seen.update(kw) or out)
     spec = write_spec(tmp_path)
     result = invoke("sweep", str(spec), "--out", str(tmp_path / "x"), "--scheduler", "tcp://127.0.0.1:9",
                     "--connect-timeout", "2.5")

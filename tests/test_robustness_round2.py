@@ -20,13 +20,14 @@ from click.testing import CliRunner, Result
 
 import edmsim
 from edmsim import ParameterError, SystemParams
-from edmsim.analysis.linearize import OperatingPoint, linearize, predict_limit_cycles, to_nlsys
 from edmsim.cli import main
-from edmsim.config import load_config, to_toml
-from edmsim.envs import EDMGapEnv, EDMGapVectorEnv
-from edmsim.machining import machine
-from edmsim.result import SimulationError
-from edmsim.stepping import Stepper
+from edmsim.config.toml import load_config, to_toml
+from edmsim.errors import SimulationError
+from edmsim.simulation.envs import EDMGapEnv, EDMGapVectorEnv
+from edmsim.simulation.machining import machine
+from edmsim.simulation.operating_point import OperatingPoint
+from edmsim.simulation.stepping import Stepper
+from edmsim.studies.linearize import linearize, predict_limit_cycles, to_nlsys
 
 pytestmark = pytest.mark.robustness
 
@@ -190,9 +191,10 @@ def pulse_config(tmp_path: Path, preset: SystemParams) -> Path:
 def test_machine_refuses_an_interval_the_window_analysis_cannot_use_before_running(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import edmsim.machining
+    import edmsim.simulation.machining
 
-    monkeypatch.setattr(edmsim.machining, "machine", lambda *a, **k: pytest.fail("simulated before refusing"))
+    monkeypatch.setattr(edmsim.simulation.machining, "machine",
+                        lambda *a, **k: pytest.fail("simulated before refusing"))
     out = tmp_path / "m"
     # 40 us rows: pulse.window_s = 100 us is no whole multiple of them, nor they of it
     result = invoke("machine", "--depth", "1e-6", "--output-interval", "4e-5", "--out", str(out))
@@ -247,7 +249,7 @@ PEAK_MEMORY = """
 import sys, tracemalloc
 from edmsim import load_config, simulate
 from edmsim.cli import main
-from edmsim.pulse_analysis import pulse_log
+from edmsim.studies.pulse_analysis import pulse_log
 
 config, seeds, out = sys.argv[1:4]
 warm = simulate(load_config(config), "edm")  # the kernel is loaded before the count starts
@@ -279,7 +281,7 @@ def test_pulse_memory_does_not_grow_with_the_number_of_seeds(tmp_path: Path, pul
 def test_the_streamed_delay_histogram_holds_its_share_of_the_law_below_the_995_quantile(preset: SystemParams) -> None:
     """Summed log by log, the histogram keeps every delay: 99.5 % of them fall in its bins
     (which end at the law's 99.5 % quantile), within 4 binomial standard errors."""
-    from edmsim.pulse_analysis import DelayHistogram, pulse_train
+    from edmsim.studies.pulse_analysis import DelayHistogram, pulse_train
 
     params = preset.with_values({"process.model": "pulse"})
     histogram = DelayHistogram(params)
@@ -293,7 +295,7 @@ def test_the_streamed_delay_histogram_holds_its_share_of_the_law_below_the_995_q
 
 
 def test_the_depth_band_bounds_and_averages_the_runs_it_is_given() -> None:
-    from edmsim.pulse_analysis import DepthBand
+    from edmsim.studies.pulse_analysis import DepthBand
 
     time_s = np.linspace(0.0, 1.0, 11)
     runs = [np.sqrt(time_s) * k for k in (1.0, 3.0, 2.0)]

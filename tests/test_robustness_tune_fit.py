@@ -20,11 +20,11 @@ from click.testing import Result
 from test_robustness_round2 import assert_one_sentence_error, invoke
 
 from edmsim import ParameterError, SystemParams, simulate
-from edmsim.analysis.fit.spec import PLAUSIBLE_REACH, drive_reach, parse_fit_spec
-from edmsim.analysis.tune import PENALTY, parse_tune_spec, tune
 from edmsim.components.servo_drive import input_range_v
-from edmsim.config import to_toml
-from edmsim.parameter_info import PlausibilityWarning
+from edmsim.config.toml import to_toml
+from edmsim.errors import PlausibilityWarning
+from edmsim.studies.fit.spec import PLAUSIBLE_REACH, drive_reach, parse_fit_spec
+from edmsim.studies.tune import PENALTY, parse_tune_spec, tune
 
 pytestmark = pytest.mark.robustness
 

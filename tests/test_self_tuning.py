@@ -10,8 +10,8 @@ import pytest
 
 from edmsim import SystemParams, simulate
 from edmsim.components.controllers import self_tuning as st
-from edmsim.params import ParameterError
-from edmsim.pulse_analysis import run_metrics
+from edmsim.errors import ParameterError
+from edmsim.studies.pulse_analysis import run_metrics
 
 
 @pytest.fixture(scope="module")

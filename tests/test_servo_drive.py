@@ -26,7 +26,7 @@ from edmsim.components.servo_drive import (
     motor_voltage,
     pack,
 )
-from edmsim.experiments import system_for
+from edmsim.simulation.experiments import system_for
 
 STEP_VOLTAGE = "voltage_step.open_loop_voltage_v"
 G = 9.81

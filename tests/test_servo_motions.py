@@ -10,8 +10,8 @@ import pytest
 
 from edmsim import SystemParams, simulate
 from edmsim.components import servo_motions as sm
-from edmsim.experiments import system_of
-from edmsim.params import ParameterError
+from edmsim.errors import ParameterError
+from edmsim.simulation.experiments import system_of
 
 
 def test_jump_reference_is_a_trapezoid_of_the_height_at_the_speed() -> None:

@@ -31,7 +31,7 @@ from edmsim.components.servo_drive import (
     FR_STUCK,
     input_range_v,
 )
-from edmsim.experiments import system_for
+from edmsim.simulation.experiments import system_for
 from edmsim.solver.status import STATUS_MAX_STEPS, STATUS_OK
 
 STEP_VOLTAGE = "voltage_step.open_loop_voltage_v"

@@ -1,4 +1,4 @@
-"""The stepping API and the Gymnasium environments (``edmsim.stepping``, ``edmsim.envs``):
+"""The stepping API and the Gymnasium environments (``edmsim.simulation.stepping``, ``edmsim.simulation.envs``):
 a PID written in Python on the Stepper reproduces edmsim's own sampled PID, resets are
 exact, the environment passes Gymnasium's checker, a PID agent machines to the target
 depth with the return the physics gives, and the vectorised copies equal single ones."""
@@ -11,10 +11,10 @@ from gymnasium.utils.env_checker import check_env
 
 import edmsim
 from edmsim import ParameterError, SystemParams
-from edmsim.components.gap_sensor import reference_voltage_v
+from edmsim.components.process.equations import reference_voltage_v
 from edmsim.components.servo_drive import input_range_v
-from edmsim.envs import EDMGapEnv, EDMGapVectorEnv
-from edmsim.stepping import Stepper
+from edmsim.simulation.envs import EDMGapEnv, EDMGapVectorEnv
+from edmsim.simulation.stepping import Stepper
 
 PERIOD_S = 2e-4
 
@@ -149,7 +149,7 @@ def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_s
 def test_the_environment_is_registered_with_gymnasium() -> None:
     import gymnasium as gym
 
-    from edmsim.envs import ENV_ID
+    from edmsim.simulation.envs import ENV_ID
 
     env = gym.make(ENV_ID, target_depth_m=0.2e-6, time_limit_s=0.05)
     assert env.spec is not None and env.spec.id == ENV_ID

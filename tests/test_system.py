@@ -1,4 +1,4 @@
-"""The composed systems (``edmsim.system``): the layout comes from the components'
+"""The composed systems (``edmsim.engine.system``): the layout comes from the components'
 declarations, each compiled function writes exactly its own slots, wiring mistakes are
 refused, the generated kernel is cached on disk, and the generic integrator solves a hybrid
 system that has nothing to do with EDM to its analytic answer."""
@@ -19,8 +19,8 @@ import pytest
 
 from edmsim import lee2016
 from edmsim.components.base import Component, Input, State, slots
-from edmsim.experiments import EXPERIMENTS, system_for
-from edmsim.system import System, WiringError
+from edmsim.engine.system import System, WiringError
+from edmsim.simulation.experiments import EXPERIMENTS, system_for
 
 SENTINEL = -123456.789
 
@@ -196,7 +196,7 @@ def test_a_fresh_process_loads_the_compiled_kernel_from_the_disk_cache() -> None
     code = textwrap.dedent(
         """
         import edmsim
-        from edmsim.experiments import system_for
+        from edmsim.simulation.experiments import system_for
         edmsim.simulate(edmsim.lee2016(), "servo")
         stats = system_for("servo").module.integrate.stats
         print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))

@@ -1,4 +1,4 @@
-"""Controller tuning (``edmsim.analysis.tune``): it finds a known optimum on a linear
+"""Controller tuning (``edmsim.studies.tune``): it finds a known optimum on a linear
 plant, strictly improves the nonlinear loop, is reproducible by seed, gives the same answer
 on a Dask cluster, writes files ``simulate --config`` accepts, and refuses bad specs."""
 
@@ -15,7 +15,7 @@ from _support import equivalent_damping_nm_s, equivalent_inertia_kg_m2, screw_ra
 from scipy import optimize, signal
 
 from edmsim import ParameterError, SystemParams, load_config, simulate
-from edmsim.analysis.tune import parse_tune_spec, run_tune, tune
+from edmsim.studies.tune import parse_tune_spec, run_tune, tune
 
 SERVO_KP = {
     "tune": {"experiment": "servo", "model": "linear", "generations": 25, "population": 10, "seed": 3},

@@ -1,4 +1,4 @@
-"""``edmsim.units.display``: one reading of the unit suffix of every signal, metric and
+"""``edmsim.parameters.units.display``: one reading of the unit suffix of every signal, metric and
 parameter name, and a prefix chosen from the values so that they read between 1 and 1000."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from edmsim import lee2016
-from edmsim.experiments import EXPERIMENTS, system_for
-from edmsim.units import Display, display, si_unit
+from edmsim.parameters.units import Display, display, si_unit
+from edmsim.simulation.experiments import EXPERIMENTS, system_for
 
 
 @pytest.mark.parametrize(

@@ -13,8 +13,8 @@ from click.testing import CliRunner
 
 from edmsim import SystemParams, simulate
 from edmsim.cli import main
-from edmsim.machining import machine
-from edmsim.params import ParameterError
+from edmsim.errors import ParameterError
+from edmsim.simulation.machining import machine
 
 WEAR_RATIO = 0.3
 DEPTH_M = 3e-6

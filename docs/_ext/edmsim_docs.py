@@ -5,8 +5,8 @@
   it reads (found by probing its ``pack`` on the ``lee2016`` preset, so the list cannot drift
   from the code) and its functions' docstrings.
 * ``.. edmsim-parameters::`` - every parameter block and field: meaning, SI unit, typical
-  range and its source (:mod:`edmsim.parameter_info`), allowed values (the validation
-  metadata of :mod:`edmsim.params`), the ``lee2016`` value and the components that read it.
+  range and its source (:mod:`edmsim.parameters.info`), allowed values (the validation
+  metadata of :mod:`edmsim.config.blocks`), the ``lee2016`` value and the components that read it.
 * ``.. edmsim-api::`` - the API reference of every name in ``edmsim.__all__``.
 
 A component module without a page is a warning, and a page for a module that is no
@@ -42,9 +42,11 @@ from sphinx.util.nodes import nested_parse_with_titles
 import edmsim
 from edmsim.components.base import Component
 from edmsim.components.controllers import CONTROLLERS
-from edmsim.parameter_info import format_range, parameter_info
-from edmsim.params import BLOCKS, ParameterError, SystemParams, _describe
-from edmsim.units import si_unit
+from edmsim.config.blocks import BLOCKS, SystemParams
+from edmsim.errors import ParameterError
+from edmsim.parameters.block import _describe
+from edmsim.parameters.info import format_range, parameter_info
+from edmsim.parameters.units import si_unit
 
 logger = logging.getLogger(__name__)
 
@@ -213,7 +215,7 @@ def text(plain: str) -> str:
 
 def block_lines(cls: type, env: BuildEnvironment) -> list[str]:
     """A parameter block's docstring without the per-field section that
-    :func:`edmsim.parameter_info.block_doc` appends to it (the table shows those fields)."""
+    :func:`edmsim.parameters.info.block_doc` appends to it (the table shows those fields)."""
     doc = (inspect.getdoc(cls) or "").split("\n\nParameters\n----------\n")[0]
     return [*NumpyDocstring(prepare_docstring(doc), env.app.config, what="class").lines(), ""]
 

@@ -11,42 +11,44 @@ from __future__ import annotations
 from importlib import import_module as _import_module
 from typing import TYPE_CHECKING
 
-from .components.controllers.pid import PIDParams
-from .config import load_config, parse_config, to_toml
-from .parameter_info import ParameterInfo, PlausibilityWarning, all_parameter_info, parameter_info
-from .params import (
+from edmsim.components.controllers.pid import PIDParams
+from edmsim.config.blocks import (
     BacklashParams,
-    ControllerParams,
     DeadZoneParams,
     DrivetrainParams,
     ExperimentParams,
     FrictionParams,
     MotorParams,
-    ParameterError,
     ProcessParams,
     SaturationParams,
     SolverParams,
     SystemParams,
     matched_control_gain_m_per_v,
 )
-from .presets import PRESETS, get_preset, lee2016
+from edmsim.config.presets import PRESETS, get_preset, lee2016
+from edmsim.config.toml import load_config, parse_config, to_toml
+from edmsim.errors import ParameterError, PlausibilityWarning
+from edmsim.parameters.block import ControllerParams
+from edmsim.parameters.info import ParameterInfo, all_parameter_info, parameter_info
 
 if TYPE_CHECKING:  # pragma: no cover - imported on first use (see __getattr__)
-    from . import batch
-    from .analysis.linearize import linearize, predict_limit_cycles, to_nlsys
-    from .comparison import Comparison, compare
-    from .experiments import EXPERIMENTS, Experiment, simulate
-    from .result import SimulationError, SimulationResult
-    from .stepping import Stepper
+    from edmsim.errors import SimulationError
+    from edmsim.simulation import batch
+    from edmsim.simulation.experiments import EXPERIMENTS, Experiment, simulate
+    from edmsim.simulation.result import SimulationResult
+    from edmsim.simulation.stepping import Stepper
+    from edmsim.studies.linearize import linearize, predict_limit_cycles, to_nlsys
+    from edmsim.studies.model_comparison import Comparison, compare
 
 _LAZY = {
-    "linearize": ".analysis.linearize",
-    "predict_limit_cycles": ".analysis.linearize",
-    "to_nlsys": ".analysis.linearize",
-    "Comparison": ".comparison", "compare": ".comparison",
-    "EXPERIMENTS": ".experiments", "Experiment": ".experiments", "simulate": ".experiments",
-    "SimulationError": ".result", "SimulationResult": ".result",
-    "Stepper": ".stepping",
+    "linearize": ".studies.linearize",
+    "predict_limit_cycles": ".studies.linearize",
+    "to_nlsys": ".studies.linearize",
+    "Comparison": ".studies.model_comparison", "compare": ".studies.model_comparison",
+    "EXPERIMENTS": ".simulation.experiments", "Experiment": ".simulation.experiments",
+    "simulate": ".simulation.experiments",
+    "SimulationError": ".simulation.result", "SimulationResult": ".simulation.result",
+    "Stepper": ".simulation.stepping",
 }
 """Public names imported on first use, so that ``import edmsim`` (and the command line's
 ``--help`` and ``params``) stays quick."""
@@ -92,14 +94,14 @@ __all__ = [
 
 
 def __getattr__(name: str) -> object:
-    """The names of :data:`_LAZY`, ``edmsim.batch`` (it imports pandas) and ``__version__``
+    """The names of :data:`_LAZY`, ``edmsim.simulation.batch`` (it imports pandas) and ``__version__``
     on first use."""
     if name in _LAZY:
         value = getattr(_import_module(_LAZY[name], __name__), name)
         globals()[name] = value
         return value
     if name == "batch":
-        return _import_module(".batch", __name__)
+        return _import_module(".simulation.batch", __name__)
     if name == "__version__":
         from importlib.metadata import PackageNotFoundError, version
 

@@ -13,7 +13,7 @@ released every few weeks). Streamlit re-runs the whole script on each change, Da
 rebuilds the figure's JSON on each callback, and Voilà needs a Jupyter kernel per page.
 Panel 1.9 because it is the newest line pip installs on Python 3.11 (1.10 needs 3.12).
 
-Each change rebuilds the :class:`~edmsim.params.SystemParams` from the widgets (so every
+Each change rebuilds the :class:`~edmsim.config.blocks.SystemParams` from the widgets (so every
 value passes the same validation as a parameter file) and re-simulates both models side by
 side (the compiled kernels release the GIL), recording at most :data:`PLOT_ROWS` rows
 (:func:`page_params`; the downloaded file holds that output interval, so ``simulate
@@ -40,16 +40,17 @@ from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
-from .components.controllers import CONTROLLERS
-from .components.gap_sensor import reference_gap_m
-from .config import to_toml
-from .experiments import EXPERIMENTS, Model, simulate
-from .parameter_info import parameter_info
-from .params import ParameterError, SystemParams
-from .presets import get_preset
-from .report import format_metric
-from .result import SimulationError, SimulationResult
-from .units import display
+from edmsim.components.controllers import CONTROLLERS
+from edmsim.components.process.equations import reference_gap_m
+from edmsim.config.blocks import SystemParams
+from edmsim.config.presets import get_preset
+from edmsim.config.toml import to_toml
+from edmsim.errors import ParameterError, SimulationError
+from edmsim.parameters.info import parameter_info
+from edmsim.parameters.units import display
+from edmsim.reporting.report import format_metric
+from edmsim.simulation.experiments import EXPERIMENTS, Model, simulate
+from edmsim.simulation.result import SimulationResult
 
 __all__ = [
     "KIND_SLIDERS", "PLOT_ROWS", "REDRAW_PAUSE_MS", "SLIDERS", "Playground", "Slider", "acts_on", "allowed_host",
@@ -115,7 +116,7 @@ def kind_block(base: SystemParams, kind: str) -> SystemParams:
 def _kind_sliders(kind: str) -> tuple[Slider, ...]:
     """One slider per number of controller ``kind``'s own block (``sample_period_s`` aside: a
     sampled or a continuous law is chosen in a file), over the field's typical range from
-    :mod:`edmsim.parameter_info` (widened to hold the kind's default), in display units."""
+    :mod:`edmsim.parameters.info` (widened to hold the kind's default), in display units."""
     block = kind_block(get_preset("lee2016"), kind).controller
     sliders = []
     for field in dataclasses.fields(block):

@@ -2,7 +2,7 @@
 input and output wires and recorded signals, all in one place (like a Drake ``LeafSystem``).
 
 A component is a module of small compiled array functions plus one :class:`Component`
-declaration. :mod:`edmsim.system` wires components together by the names of their wires,
+declaration. :mod:`edmsim.engine.system` wires components together by the names of their wires,
 generates the flat array layout from the declarations and one specialised kernel per
 combination. Each compiled function sees only its own slices of the arrays (``x``, ``m``,
 ``c``, ``p``: states, modes, memory and parameters, indexed from 0 in declaration order),
@@ -35,7 +35,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING, Any, overload
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 __all__ = ["State", "Mode", "Guard", "Signal", "Input", "Component", "slots"]
 

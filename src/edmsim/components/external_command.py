@@ -5,11 +5,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .._jit import jit
-from .base import Component
+from edmsim.compiler.jit import jit
+from edmsim.components.base import Component
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 
 def pack(params: SystemParams) -> tuple[float]:

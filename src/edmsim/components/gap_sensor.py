@@ -6,12 +6,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .._jit import inline, jit
-from .base import Component, Input, Signal, State, slots
-from .process.equations import gap_for_ignition_delay_m, gap_voltage_v
+from edmsim.compiler.jit import inline, jit
+from edmsim.components.base import Component, Input, Signal, State, slots
+from edmsim.components.process.equations import reference_voltage_v
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 PARAMS = ("voltage_filter_time_s", "control_gain_m_per_v", "reference_voltage_v")
 TVG, KC, VREF = slots(PARAMS, *PARAMS)
@@ -19,21 +19,6 @@ SIGNALS = (
     Signal("measured_gap_voltage_v", "gap voltage seen by the controller (averaging filter)"),
     Signal("control_error_m", "controller input error Kc (Vg - Vref)"),
 )
-
-
-def reference_gap_m(params: SystemParams) -> float:
-    """The reference gap: eq. (6) inverted at ``t_d,ref`` (2 us gives 21.13 um)."""
-    pr = params.process
-    return gap_for_ignition_delay_m(pr.reference_ignition_delay_s, pr.breakdown_coefficient, pr.breakdown_exponent)
-
-
-def reference_voltage_v(params: SystemParams) -> float:
-    """``Vref``: eq. (7) at the reference ignition delay."""
-    pr = params.process
-    return gap_voltage_v(
-        pr.reference_ignition_delay_s, pr.open_circuit_voltage_v, pr.arc_voltage_v,
-        pr.pulse_on_time_s, pr.pulse_off_time_s,
-    )
 
 
 def pack(params: SystemParams) -> tuple[float, ...]:

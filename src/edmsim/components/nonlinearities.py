@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 
-from .._jit import jit
+from edmsim.compiler.jit import jit
 
 __all__ = [
     "dead_zone", "saturation", "kinetic_friction_nm", "backlash_play", "SAT_BELOW", "SAT_LINEAR", "SAT_ABOVE",

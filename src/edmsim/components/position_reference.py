@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .._jit import inline, jit
-from .base import Component, Input, Signal
+from edmsim.compiler.jit import inline, jit
+from edmsim.components.base import Component, Input, Signal
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 
 def pack(params: SystemParams) -> tuple[float]:

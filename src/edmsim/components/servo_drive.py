@@ -58,12 +58,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._jit import inline, jit
-from .base import Component, Guard, Input, Mode, Signal, State, slots
-from .nonlinearities import dead_zone, kinetic_friction_nm, saturation
+from edmsim.compiler.jit import inline, jit
+from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
+from edmsim.components.nonlinearities import dead_zone, kinetic_friction_nm, saturation
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 PARAMS = (
     "armature_resistance_ohm", "armature_inductance_h", "torque_constant_nm_per_a", "back_emf_constant_v_s_per_rad",

@@ -18,12 +18,12 @@ import dataclasses
 import math
 from typing import TYPE_CHECKING
 
-from .._jit import inline, jit
-from . import gap_sensor
-from .base import Component, Input, Signal, slots
+from edmsim.compiler.jit import inline, jit
+from edmsim.components import gap_sensor
+from edmsim.components.base import Component, Input, Signal, slots
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 GAP_CONTROL, UP, DOWN = 0, 1, 2
 

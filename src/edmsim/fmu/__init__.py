@@ -2,8 +2,8 @@
 Unit (FMI 2.0 through ``pythonfmu``, FMI 3.0 through ``pythonfmu3``), for Simulink, Dymola,
 OpenModelica or any co-simulation master.
 
-The FMU runs the experiment's own compiled system (:func:`~edmsim.experiments.system_of`)
-in a :class:`~edmsim.stepping.RunSession`: each ``do_step`` integrates exactly to the
+The FMU runs the experiment's own compiled system (:func:`~edmsim.simulation.experiments.system_of`)
+in a :class:`~edmsim.simulation.stepping.RunSession`: each ``do_step`` integrates exactly to the
 communication point with the kernel of :func:`~edmsim.simulate`, switches located inside
 the step. :class:`FmuModel` is that run behind the FMI variables, independent of the FMI
 version; :mod:`edmsim.fmu.slaves` adapts it to ``pythonfmu`` and ``pythonfmu3``, and
@@ -27,12 +27,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from ..components.gap_sensor import reference_voltage_v
-from ..experiments import experiment_spec, system_of
-from ..parameter_info import parameter_info
-from ..params import ParameterError, SystemParams
-from ..stepping import RunSession
-from ..system import System
+from edmsim.components.process.equations import reference_voltage_v
+from edmsim.config.blocks import SystemParams
+from edmsim.engine.system import System
+from edmsim.errors import ParameterError
+from edmsim.parameters.info import parameter_info
+from edmsim.simulation.experiments import experiment_spec, system_of
+from edmsim.simulation.stepping import RunSession
 
 __all__ = ["CONFIG_FILE", "FmuModel", "FmuWarning", "Variable", "export_fmu", "libpython_problem", "model_identifier"]
 
@@ -95,7 +96,7 @@ _UNIT_SPELLING = (("·", "."), ("Ω", "Ohm"), ("²", "2"), ("³", "3"))
 
 def _fmi_unit(name: str) -> str:
     """The SI unit of ``name`` in ASCII, as FMI tools spell units (``N.m/A``, ``Ohm``)."""
-    from ..units import si_unit
+    from edmsim.parameters.units import si_unit
 
     unit = si_unit(name)
     for symbol, ascii_spelling in _UNIT_SPELLING:
@@ -187,7 +188,7 @@ class FmuModel:
     steps, inputs held over each step, outputs read after it.
 
     Errors a user can act on (a bad parameter value, a solver failure) are raised as
-    :class:`~edmsim.params.ParameterError` or :class:`~edmsim.result.SimulationError`, one
+    :class:`~edmsim.config.blocks.ParameterError` or :class:`~edmsim.simulation.result.SimulationError`, one
     sentence each, and the run stays where it was; the FMI adapters log that sentence and
     return an error status.
 

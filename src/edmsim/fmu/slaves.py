@@ -16,11 +16,10 @@ from pathlib import Path
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement
 
-from ..config import parse_config
-from ..experiments import experiment_spec
-from ..params import ParameterError
-from ..result import SimulationError
-from . import CONFIG_FILE, FmuModel, Variable
+from edmsim.config.toml import parse_config
+from edmsim.errors import ParameterError, SimulationError
+from edmsim.fmu import CONFIG_FILE, FmuModel, Variable
+from edmsim.simulation.experiments import experiment_spec
 
 __all__ = ["Fmi2Adapter", "Fmi3Adapter", "COMMUNICATION_STEP_S", "pin_module_dict"]
 

@@ -11,7 +11,7 @@ bounds the output buffers, not the accuracy). Time events (a sampled controller'
 end a step exactly at their instant.
 
 This file is a template: it is written against the interface of :mod:`.model`, and
-:mod:`edmsim.system` appends its source to each generated system module (the lines
+:mod:`edmsim.engine.system` appends its source to each generated system module (the lines
 between the ``model`` markers are dropped there), so that numba compiles one kernel per
 combination of components, with every model function inlined, and caches it on disk.
 It therefore uses absolute imports only.
@@ -24,8 +24,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from edmsim._jit import inline, jit
-from edmsim.metrics import (
+from edmsim.compiler.jit import inline, jit
+from edmsim.solver.metrics import (
     N_ACC, N_METRICS, metrics_finish, metrics_middle, metrics_pass1, metrics_pass2, metrics_start, step_metrics_kernel,
 )
 from edmsim.solver.status import (
@@ -787,7 +787,7 @@ def integrate_batch(
     (NaN: none).
 
     A run of at most ``trace_rows`` rows goes the way of a single run: :func:`integrate`
-    into a whole trace, then :func:`~edmsim.metrics.step_metrics_kernel` on its signals. A
+    into a whole trace, then :func:`~edmsim.solver.metrics.step_metrics_kernel` on its signals. A
     longer one, so that memory does not grow with its length, is integrated twice with the
     same steps, ``chunk_rows`` rows at a time, each row fed to the first metrics pass and
     then to the second (which needs the final value). The variants go to ``threads`` groups

@@ -1,6 +1,6 @@
 """The interface between a composed model and the generic integrator (:mod:`.hybrid`).
 
-:mod:`edmsim.system` generates, for each combination of components, one module that
+:mod:`edmsim.engine.system` generates, for each combination of components, one module that
 defines every name below for the whole system (flat arrays, the layout generated from the
 components' declarations) and then holds the integrator's source, so that numba compiles
 and caches one specialised kernel per combination. This module only documents the
@@ -30,7 +30,9 @@ N_QUADRATURES = 0
 
 
 def _interface(*args: Any) -> Any:
-    raise NotImplementedError("edmsim.solver.model is an interface; edmsim.system generates its implementations.")
+    raise NotImplementedError(
+        "edmsim.solver.model is an interface; edmsim.engine.system generates its implementations."
+    )
 
 
 def rhs(t: float, x: Any, mode: Any, mem: Any, p: Any, dx: Any) -> None:

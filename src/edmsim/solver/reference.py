@@ -14,7 +14,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..system import System
+    from edmsim.engine.system import System
 
 __all__ = ["solve_reference", "ReferenceError"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from types import ModuleType
 
-from . import compensated_pid, fuzzy, pid, self_tuning, sliding_mode
+from edmsim.components.controllers import compensated_pid, fuzzy, pid, self_tuning, sliding_mode
 
 CONTROLLERS: dict[str, ModuleType] = {
     "pid": pid,

@@ -43,10 +43,10 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
-from ..._jit import inline, jit
-from ...params import ControllerParams, ParameterError, _num, _rule
-from ..base import Component, Guard, Input, Mode, Signal, slots
-from ..nonlinearities import (
+from edmsim.compiler.jit import inline, jit
+from edmsim.components.base import Component, Guard, Input, Mode, Signal, slots
+from edmsim.components.controllers import pid
+from edmsim.components.nonlinearities import (
     SAT_ABOVE,
     SAT_BELOW,
     SAT_LINEAR,
@@ -55,10 +55,11 @@ from ..nonlinearities import (
     unit_saturation_margin,
     unit_saturation_region,
 )
-from . import pid
+from edmsim.errors import ParameterError
+from edmsim.parameters.block import ControllerParams, _num, _rule
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ...params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 LABEL = "compensated PID"
 """The controller's name in titles and tables."""

@@ -39,15 +39,15 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
-from ..._jit import inline, jit
-from ...params import ControllerParams, _num, _rule
-from ..base import Component, Input, Signal, State, slots
-from ..nonlinearities import saturation
-from ..servo_drive import input_range_v
-from .filters import filtered_difference
+from edmsim.compiler.jit import inline, jit
+from edmsim.components.base import Component, Input, Signal, State, slots
+from edmsim.components.controllers.filters import filtered_difference
+from edmsim.components.nonlinearities import saturation
+from edmsim.components.servo_drive import input_range_v
+from edmsim.parameters.block import ControllerParams, _num, _rule
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ...params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 LABEL = "fuzzy"
 """The controller's name in titles and tables."""

@@ -16,14 +16,14 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
-from ..._jit import jit
-from ...params import ControllerParams, _num, _rule
-from ..base import Component, Guard, Input, Mode, State, slots
-from ..nonlinearities import saturation
-from ..servo_drive import input_range_v
+from edmsim.compiler.jit import jit
+from edmsim.components.base import Component, Guard, Input, Mode, State, slots
+from edmsim.components.nonlinearities import saturation
+from edmsim.components.servo_drive import input_range_v
+from edmsim.parameters.block import ControllerParams, _num, _rule
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ...params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 LABEL = "PID"
 """The controller's name in titles and tables."""

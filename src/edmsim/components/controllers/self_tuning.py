@@ -61,15 +61,16 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from ..._jit import inline, jit
-from ...params import ControllerParams, ParameterError, _num, _rule
-from ..base import Component, Input, Signal, slots
-from ..nonlinearities import saturation
-from ..process.equations import gap_voltage_slope_v_per_m
-from ..servo_drive import input_range_v
+from edmsim.compiler.jit import inline, jit
+from edmsim.components.base import Component, Input, Signal, slots
+from edmsim.components.nonlinearities import saturation
+from edmsim.components.process.equations import gap_voltage_slope_v_per_m
+from edmsim.components.servo_drive import input_range_v
+from edmsim.errors import ParameterError
+from edmsim.parameters.block import ControllerParams, _num, _rule
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ...params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 LABEL = "self-tuning regulator"
 """The controller's name in titles and tables."""

@@ -22,21 +22,21 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
-from ..._jit import inline, jit
-from ...params import ControllerParams, _num, _rule
-from ..base import Component, Guard, Input, Mode, Signal, State, slots
-from ..nonlinearities import (
+from edmsim.compiler.jit import inline, jit
+from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
+from edmsim.components.controllers.filters import filtered_difference
+from edmsim.components.nonlinearities import (
     saturation,
     unit_saturation_across,
     unit_saturation_held,
     unit_saturation_margin,
     unit_saturation_region,
 )
-from ..servo_drive import input_range_v
-from .filters import filtered_difference
+from edmsim.components.servo_drive import input_range_v
+from edmsim.parameters.block import ControllerParams, _num, _rule
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ...params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 LABEL = "sliding-mode"
 """The controller's name in titles and tables."""

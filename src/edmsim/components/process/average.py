@@ -14,12 +14,17 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from ..._jit import inline, jit
-from ..base import Component, Input, Signal, State, slots
-from .equations import gap_voltage_v, ignition_delay_s, removal_rate_m3_s, sparking_frequency_hz
+from edmsim.compiler.jit import inline, jit
+from edmsim.components.base import Component, Input, Signal, State, slots
+from edmsim.components.process.equations import (
+    gap_voltage_v,
+    ignition_delay_s,
+    removal_rate_m3_s,
+    sparking_frequency_hz,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ...params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 PARAMS = (
     "open_circuit_voltage_v", "arc_voltage_v", "short_circuit_voltage_v", "gap_current_a", "pulse_on_time_s",

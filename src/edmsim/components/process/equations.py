@@ -6,14 +6,20 @@ The same functions run inside the compiled solver and from Python (on floats).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-from ..._jit import jit
+from edmsim.compiler.jit import jit
+
+if TYPE_CHECKING:  # pragma: no cover
+    from edmsim.config.blocks import SystemParams
 
 __all__ = [
     "gap_for_ignition_delay_m",
     "gap_voltage_slope_v_per_m",
     "gap_voltage_v",
     "ignition_delay_s",
+    "reference_gap_m",
+    "reference_voltage_v",
     "removal_rate_m3_s",
     "sparking_frequency_hz",
 ]
@@ -99,3 +105,18 @@ def removal_rate_m3_s(
     .. math:: \\dot V = C\\, \\alpha\\, V_{arc}\\, I_{gap}\\, F_s\\, t_{on}
     """
     return removal_constant * material_factor_m3_per_j * arc_v * gap_current_a * sparking_frequency * on_time_s
+
+
+def reference_gap_m(params: SystemParams) -> float:
+    """The reference gap: eq. (6) inverted at ``t_d,ref`` (2 us gives 21.13 um)."""
+    pr = params.process
+    return gap_for_ignition_delay_m(pr.reference_ignition_delay_s, pr.breakdown_coefficient, pr.breakdown_exponent)
+
+
+def reference_voltage_v(params: SystemParams) -> float:
+    """``Vref``: eq. (7) at the reference ignition delay."""
+    pr = params.process
+    return gap_voltage_v(
+        pr.reference_ignition_delay_s, pr.open_circuit_voltage_v, pr.arc_voltage_v,
+        pr.pulse_on_time_s, pr.pulse_off_time_s,
+    )

@@ -34,7 +34,7 @@ electrode area, and the gap is measured from the worn tip, ``delta = z + ell - w
 :mod:`.average`); the servo drive's end stop is ``w - ell``.
 
 Each finished pulse is classified from its simulated levels by :func:`classify_levels`, the
-same rule :mod:`edmsim.pulse_analysis` applies to sampled waveforms. Random numbers are
+same rule :mod:`edmsim.studies.pulse_analysis` applies to sampled waveforms. Random numbers are
 counter-based (:mod:`.rng`): draw ``slot`` of pulse ``n`` is SplitMix64 output
 ``8 n + slot`` of ``pulse.seed``, so a run is reproducible to the bit from its seed.
 """
@@ -46,13 +46,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..._jit import inline, jit
-from ..base import Component, Input, Signal, slots
-from .equations import gap_voltage_v, ignition_delay_s
-from .rng import uniform
+from edmsim.compiler.jit import inline, jit
+from edmsim.components.base import Component, Input, Signal, slots
+from edmsim.components.process.equations import gap_voltage_v, ignition_delay_s
+from edmsim.components.process.rng import uniform
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ...params import SystemParams
+    from edmsim.config.blocks import SystemParams
 
 OPEN, NORMAL, ARC, SHORT = 0, 1, 2, 3
 STATE_NAMES = ("open", "normal", "arc", "short")
@@ -135,7 +135,7 @@ def weibull_scale_per_mean(shape: float) -> float:
 
 def pack(params: SystemParams) -> tuple[float, ...]:
     """The process's slots: the generator of ``[process]``, the laws of ``[pulse]``."""
-    from ..gap_sensor import reference_gap_m
+    from edmsim.components.process.equations import reference_gap_m
 
     pr, pu = params.process, params.pulse
     clean_arcs = math.exp(-pr.pulse_off_time_s / pu.deionisation_time_s) if pu.deionisation_time_s > 0.0 else 0.0

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..._jit import jit
+from edmsim.compiler.jit import jit
 
 __all__ = ["splitmix64", "uniform"]
 

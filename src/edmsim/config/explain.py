@@ -1,0 +1,51 @@
+"""``--explain``: what a parameter or a block means, with its value in a preset."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from edmsim.components.controllers import CONTROLLERS
+from edmsim.config.blocks import SystemParams
+from edmsim.errors import ParameterError
+from edmsim.parameters.info import _INFO, _did_you_mean, format_value
+
+__all__ = ["explain"]
+
+
+def explain(name: str, params: SystemParams | None = None, preset: str = "these parameters") -> str:
+    """What a field or a whole block (``"motor"``) means, as text, with the value in
+    ``params`` (named ``preset``) where it has the field; an unknown name is one
+    :class:`~edmsim.config.blocks.ParameterError` sentence with the closest match.
+
+    >>> from edmsim import lee2016
+    >>> print(explain("saturation.enabled", lee2016(), "lee2016"), end="")
+    saturation.enabled
+        Amplifier output voltage limit on: a switch, on or off.
+        In lee2016: True.
+    """
+    paths = [name] if name in _INFO else [p for p in _INFO if p.startswith(f"{name}.")]
+    if not paths:
+        hint = _did_you_mean(name, [*sorted({p.partition(".")[0] for p in _INFO}), *_INFO])
+        raise ParameterError(f"{name!r} is neither a parameter path nor a block: {hint}")
+    lines = []
+    for path in paths:
+        section, _, field = path.partition(".")
+        lines += [path, f"    {_INFO[path].describe()}"]
+        if section == "controller":
+            kinds = [kind for kind, module in CONTROLLERS.items() if field in module.Params.__dataclass_fields__]
+            lines.append(f"    Controller kinds: {', '.join(kinds)}.")
+            defaults = [f"{kind} {_shown(path, module.Params.__dataclass_fields__[field].default)}"
+                        for kind, module in CONTROLLERS.items()
+                        if field in module.Params.__dataclass_fields__ and field != "kind"
+                        and module.Params.__dataclass_fields__[field].default is not dataclasses.MISSING]
+            if defaults:
+                lines.append(f"    Default: {', '.join(defaults)} (`edmsim params --kind KIND` prints a kind's block).")
+        block = getattr(params, section, None)
+        if block is not None and hasattr(block, field):
+            lines.append(f"    In {preset}: {_shown(path, getattr(block, field))}.")
+    return "\n".join(lines) + "\n"
+
+
+def _shown(path: str, value: object) -> str:
+    """A value as :func:`explain` prints it: a float in display units, anything else as its repr."""
+    return format_value(path, value) if isinstance(value, float) else repr(value)

@@ -1,0 +1,123 @@
+"""The base of every parameter block: typed, frozen, validated fields whose metadata carries
+the rule (``gt``, ``ge``, ``le``, ``choices``); the controller block's base.
+
+A bad value raises :class:`~edmsim.errors.ParameterError` with one sentence naming the
+field, the value and what is allowed; a value outside its typical range warns
+(:class:`~edmsim.errors.PlausibilityWarning`, :mod:`edmsim.parameters.info`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import field
+from typing import Any, ClassVar, Self
+
+import numpy as np
+
+from edmsim.errors import ParameterError
+from edmsim.parameters.info import block_doc, check_plausible, unknown_path
+
+__all__ = ["ControllerParams"]
+
+
+def _rule(
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    le: float | None = None,
+    choices: tuple[str, ...] | None = None,
+) -> dict[str, Any]:
+    return {"gt": gt, "ge": ge, "le": le, "choices": choices}
+
+
+def _num(*, default: Any = dataclasses.MISSING, **rule: Any) -> Any:
+    return field(default=default, metadata=_rule(**rule))
+
+
+def _describe(meta: Mapping[str, Any]) -> str:
+    parts = []
+    if meta.get("gt") is not None:
+        parts.append(f"> {meta['gt']:g}")
+    if meta.get("ge") is not None:
+        parts.append(f">= {meta['ge']:g}")
+    if meta.get("le") is not None:
+        parts.append(f"<= {meta['le']:g}")
+    return "a finite number " + " and ".join(parts) if parts else "a finite number"
+
+
+class _Block:
+    """Validation shared by all parameter blocks: types, finiteness and ranges; a value
+    outside its typical range (:mod:`edmsim.parameters.info`) warns, once per field."""
+
+    section: ClassVar[str]
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]  # every block is a dataclass
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Append each field's meaning, unit, typical range and source to the block's docstring (``help()``)."""
+        super().__init_subclass__(**kwargs)
+        fields = {name: str(kind) for name, kind in inspect.get_annotations(cls).items() if "ClassVar" not in str(kind)}
+        cls.__doc__ = inspect.cleandoc(cls.__doc__ or "") + block_doc(cls.section, fields)
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            name = f"{self.section}.{f.name}"
+            meta = f.metadata
+            if f.type in ("bool", bool):
+                if not isinstance(value, bool):
+                    raise ParameterError(f"{name} = {value!r} has the wrong type: expected true or false.")
+                continue
+            if meta.get("choices") is not None:
+                if value not in meta["choices"]:
+                    allowed = ", ".join(repr(c) for c in meta["choices"])
+                    raise ParameterError(f"{name} = {value!r} is not allowed: choose one of {allowed}.")
+                continue
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+                raise ParameterError(f"{name} = {value!r} has the wrong type: expected {_describe(meta)}.")
+            whole = f.type in ("int", int)
+            try:
+                value = float(value)
+            except OverflowError:  # an integer beyond the float range
+                value = math.inf
+            if whole and math.isfinite(value) and value != int(value):
+                raise ParameterError(f"{name} = {value!r} is not allowed: it must be a whole number.")
+            object.__setattr__(self, f.name, int(value) if whole and math.isfinite(value) else value)
+            ok = math.isfinite(value)
+            ok = ok and (meta.get("gt") is None or value > meta["gt"])
+            ok = ok and (meta.get("ge") is None or value >= meta["ge"])
+            ok = ok and (meta.get("le") is None or value <= meta["le"])
+            if not ok:
+                raise ParameterError(f"{name} = {value!r} is not allowed: it must be {_describe(meta)}.")
+        self._check()
+        for f in dataclasses.fields(self):
+            check_plausible(f"{self.section}.{f.name}", getattr(self, f.name))
+
+    def _check(self) -> None:
+        """Cross-field checks of a block (override where needed)."""
+
+    def replace(self, **changes: Any) -> Self:
+        """A copy with some fields changed (validated again)."""
+        names = [f.name for f in dataclasses.fields(self)]
+        for key in changes:
+            if key not in names:
+                raise unknown_path(f"{self.section}.{key}", [f"{self.section}.{name}" for name in names])
+        return dataclasses.replace(self, **changes)
+
+
+class ControllerParams(_Block):  # not a dataclass: each kind's subclass declares its fields
+    """The ``[controller]`` block: each controller kind (``kind = "pid"``, ...) has its own
+    block, a subclass defined beside its component in :mod:`edmsim.components.controllers`.
+
+    Every controller acts on an error in metres: ``e = z - z_ref`` in the servo experiment,
+    ``e = Kc (Vg - Vref)`` in the EDM loop (``Kc`` in m/V), so one controller tuned on the
+    position loop serves both; ``sample_period_s = 0`` runs it continuously, > 0 sampled
+    with a zero-order hold.
+    """
+
+    section: ClassVar[str] = "controller"
+    kind: str
+    sample_period_s: float
