@@ -27,12 +27,11 @@ from edmsim.config.blocks import (
 )
 from edmsim.config.presets import PRESETS, get_preset, lee2016
 from edmsim.config.toml import load_config, parse_config, to_toml
-from edmsim.errors import ParameterError, PlausibilityWarning
+from edmsim.errors import ParameterError, PlausibilityWarning, SimulationError
 from edmsim.parameters.block import ControllerParams
 from edmsim.parameters.info import ParameterInfo, all_parameter_info, parameter_info
 
 if TYPE_CHECKING:  # pragma: no cover - imported on first use (see __getattr__)
-    from edmsim.errors import SimulationError
     from edmsim.simulation import batch
     from edmsim.simulation.experiments import EXPERIMENTS, Experiment, simulate
     from edmsim.simulation.result import SimulationResult
@@ -47,7 +46,7 @@ _LAZY = {
     "Comparison": ".studies.model_comparison", "compare": ".studies.model_comparison",
     "EXPERIMENTS": ".simulation.experiments", "Experiment": ".simulation.experiments",
     "simulate": ".simulation.experiments",
-    "SimulationError": ".simulation.result", "SimulationResult": ".simulation.result",
+    "SimulationResult": ".simulation.result",
     "Stepper": ".simulation.stepping",
 }
 """Public names imported on first use, so that ``import edmsim`` (and the command line's

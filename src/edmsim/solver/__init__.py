@@ -1,2 +1,3 @@
 """Solver: the generic hybrid integrator (``hybrid``, written against the ``model``
-interface), status codes (``status``) and the SciPy reference path (``reference``)."""
+interface), the step-response metrics it computes as it goes (``metrics``), status codes
+(``status``) and the SciPy reference path (``reference``)."""
