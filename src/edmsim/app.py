@@ -40,8 +40,9 @@ from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
+from edmsim.compiler.jit import python_function
 from edmsim.components.controllers import CONTROLLERS
-from edmsim.components.process.equations import reference_gap_m
+from edmsim.components.process.equations import ignition_delay_s, reference_gap_m
 from edmsim.config.blocks import SystemParams
 from edmsim.config.presets import get_preset
 from edmsim.config.toml import to_toml
@@ -146,7 +147,7 @@ def _with_reference_gap(params: SystemParams, gap_m: float) -> SystemParams:
         raise ParameterError(f"reference gap = {gap_m * 1e6:g} µm is not allowed: it must be a finite gap > 0 µm.")
     pr = params.process
     try:
-        delay_s = pr.breakdown_coefficient * gap_m**pr.breakdown_exponent
+        delay_s = python_function(ignition_delay_s)(gap_m, pr.breakdown_coefficient, pr.breakdown_exponent)
     except OverflowError:
         raise ParameterError(
             f"reference gap = {gap_m * 1e6:g} µm is not allowed: its ignition delay (eq. 6) overflows; "

@@ -6,12 +6,13 @@ the measured metrics, never assumed.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from edmsim.parameters.units import display
+from edmsim.reporting.markdown import markdown_table
 from edmsim.simulation.experiments import FIG12_LEVEL_M, Model
 from edmsim.simulation.result import SimulationResult
 from edmsim.solver.metrics import SETTLING_BAND
@@ -335,19 +336,14 @@ def findings(results: Results) -> list[Finding]:
     )
 
 
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    return lines + ["| " + " | ".join(row) + " |" for row in rows]
-
-
-def _metrics_table(results: Results, experiment: str) -> list[str]:
+def _metricsmarkdown_table(results: Results, experiment: str) -> list[str]:
     lin, nl = results[experiment]["linear"].reported_metrics, results[experiment]["nonlinear"].reported_metrics
     rows = []
     for name in lin:
         _, unit, label = display(name)
         ratio = _ratio(results, experiment, name, lin[name], nl.get(name))
         rows.append([label, unit, _number(name, lin[name]), _number(name, nl.get(name)), _fmt_ratio(ratio)])
-    return _table(["metric", "unit", "linear", "nonlinear", "nonlinear / linear"], rows)
+    return markdown_table(["metric", "unit", "linear", "nonlinear", "nonlinear / linear"], rows)
 
 
 def supply_notes(results: Results) -> list[str]:
@@ -430,7 +426,8 @@ def _findings_section(results: Results) -> list[str]:
             "counts as none."
         ),
         "",
-        *_table(["paper's finding", "verdict", "measured"], [[f.claim, f"**{f.verdict}**", f.evidence] for f in found]),
+        *markdown_table(["paper's finding", "verdict", "measured"],
+                        [[f.claim, f"**{f.verdict}**", f.evidence] for f in found]),
     ]
     counts = {v: sum(f.verdict == v for f in found) for v in ("reproduced", "partly", "not reproduced", "not judged")}
     if not counts["not judged"]:
@@ -488,12 +485,12 @@ def build_report(results: Results, source: str, figures: Mapping[str, str] | Non
         end_ms = by_model["linear"].time_s[-1] * 1e3
         lines += ["", f"## {spec.title(by_model['nonlinear'].params)} ({spec.figure})", ""]
         lines += [f"Tracked signal `{spec.tracked}`, run for {end_ms:g} ms.", ""]
-        lines += _metrics_table(results, spec.name)
+        lines += _metricsmarkdown_table(results, spec.name)
     lines += ["", *_findings_section(results), "", "## Solver statistics", ""]
     runs = [(e, m, res) for e, by in results.items() for m, res in by.items()]
     keys = list(runs[0][2].stats)
     rows = [[e, m, *(str(res.stats.get(k, "—")) for k in keys)] for e, m, res in runs]
-    lines += _table(["experiment", "model", *(k.replace("_", " ") for k in keys)], rows)
+    lines += markdown_table(["experiment", "model", *(k.replace("_", " ") for k in keys)], rows)
     if figures:
         lines += ["", "## Figures", ""]
         lines += [f"![{caption}]({filename})\n" for caption, filename in figures.items()]

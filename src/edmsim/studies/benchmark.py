@@ -59,6 +59,7 @@ from edmsim.components.controllers import controller_label
 from edmsim.config.blocks import SystemParams
 from edmsim.errors import ParameterError, SimulationError
 from edmsim.io.files import write_atomic, write_json
+from edmsim.reporting.markdown import markdown_table
 from edmsim.simulation.experiments import simulate
 from edmsim.simulation.result import SimulationResult
 from edmsim.studies.compare import DRIVE_SCATTER, Contender, Scatter, perturbed_plants, signed_rank_holm
@@ -532,24 +533,24 @@ def _unit(measure: Measure) -> str:
 
 def _summary_table(bench: Benchmark) -> list[str]:
     head = ["controller", *(m.heading for m in MEASURES)]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows: list[list[str]] = []
     for label in bench.runs:
         cells = [label, *(_interval(bench.intervals[label][m.key], m) for m in MEASURES)]
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
+        rows.append(cells)
+    return markdown_table(head, rows)
 
 
 def _difference_table(bench: Benchmark) -> list[str]:
     head = ["controller - PID", *(m.heading for m in MEASURES)]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows: list[list[str]] = []
     for label, tests in bench.differences.items():
         cells = [label]
         for m in MEASURES:
             d = tests[m.key]
             text = f"{_interval(_triple(d), m, signed=True)}, p {_p(d.p_value)} / {_p(d.p_holm)}"
             cells.append(f"**{text}**" if d.significant else text)
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
+        rows.append(cells)
+    return markdown_table(head, rows)
 
 
 def _tuning_lines(bench: Benchmark) -> list[str]:

@@ -81,6 +81,7 @@ from edmsim.config.blocks import SystemParams
 from edmsim.errors import ParameterError
 from edmsim.io.files import write_atomic, write_json
 from edmsim.io.provenance import check_folder
+from edmsim.reporting.markdown import markdown_table
 from edmsim.simulation.batch import simulate_batch
 from edmsim.simulation.experiments import EXPERIMENTS, Model, simulate
 from edmsim.simulation.result import SimulationResult
@@ -560,20 +561,20 @@ def _significance(comparison: Ranking) -> list[str]:
 def _ranking_table(comparison: Ranking) -> list[str]:
     head = ["controller", "admissible", "nominal cost over seeds (min / median / max)", "robust score",
             "feasible perturbed runs", "worst perturbed run", "p against the winner (raw / Holm)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows: list[list[str]] = []
     for e in sorted(comparison.entries, key=lambda e: (not e.admissible, e.score)):
         test = comparison.tests.get(e.label)
         p = "winner" if e is comparison.winner else ("" if test is None else f"{_p(test.p_value)} / {_p(test.p_holm)}")
         cells = [e.label, "yes" if e.admissible else "no", _spread(e.nominal), f"{e.score:.3g}",
                  _share(e), _worst(e), p]
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
+        rows.append(cells)
+    return markdown_table(head, rows)
 
 
 def _seed_table(comparison: Ranking) -> list[str]:
     head = ["controller", "seed", "tuning cost", "rejected on the long horizon", "nominal cost", "nominal run",
             "feasible perturbed plants"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows: list[list[str]] = []
     for e in comparison.entries:
         for t in e.tuned:
             runs = e.runs[e.runs["seed"] == t.seed]
@@ -584,19 +585,19 @@ def _seed_table(comparison: Ranking) -> list[str]:
             cells = [e.label, str(t.seed), tuning, str(t.rejected),
                      "inf." if not nominal["feasible"] else f"{nominal['cost']:.3g}",
                      nominal["violations"] or "feasible", f"{int(perturbed.sum())}/{len(perturbed)}"]
-            lines.append("| " + " | ".join(cells) + " |")
-    return lines
+            rows.append(cells)
+    return markdown_table(head, rows)
 
 
 def _metrics_table(comparison: Ranking) -> list[str]:
     head = ["controller", "seed", *(c[1] for c in _COLUMNS), "effort (V rms)", "chattering (V/s)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows: list[list[str]] = []
     for e in comparison.entries:
         m = e.result.metrics
         cells = [e.label, str(e.representative.seed), *(_cell(m[k], s, f) for k, _, s, f in _COLUMNS),
                  f"{e.costs['voltage_effort_v_rms']:.2f}", f"{e.costs['chattering_v_per_s']:.3g}"]
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
+        rows.append(cells)
+    return markdown_table(head, rows)
 
 
 def _figure(comparison: Ranking) -> Any:

@@ -21,6 +21,7 @@ import pandas as pd
 
 from edmsim.config.blocks import SystemParams
 from edmsim.errors import ParameterError
+from edmsim.reporting.markdown import markdown_table
 from edmsim.simulation.batch import simulate_batch
 from edmsim.simulation.experiments import Model
 from edmsim.studies.fit.spec import NEAR_WEIGHT, FitSpec, Target
@@ -224,10 +225,8 @@ def _markdown(frame: pd.DataFrame) -> str:
         return str(v)
 
     header = [str(frame.index.name or ""), *map(str, frame.columns)]
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     rows = zip(frame.index, frame.to_numpy(), strict=True)
-    lines += ["| " + " | ".join([str(i), *(cell(v) for v in row)]) + " |" for i, row in rows]
-    return "\n".join(lines)
+    return "\n".join(markdown_table(header, [[str(i), *(cell(v) for v in row)] for i, row in rows]))
 
 
 def _group_section(fit: TargetFit) -> list[str]:
