@@ -23,9 +23,9 @@ import pytest
 from click.testing import CliRunner
 
 from edmsim import ParameterError
+from edmsim.cli import main
 from edmsim.compiler import cache_folder as cf
 from edmsim.compiler import kernel_cache as kc
-from edmsim.cli import main
 from edmsim.compiler.cache_folder import CacheFolder, CacheWarning, cache_folder, sources_digest
 from edmsim.compiler.kernel_cache import load_module, module_name
 

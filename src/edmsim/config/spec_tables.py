@@ -5,16 +5,20 @@ value (at most 80 characters of it) and what is allowed."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from edmsim.config.blocks import SystemParams
 from edmsim.config.presets import get_preset
 from edmsim.config.toml import load_config
 from edmsim.errors import ParameterError
 
-__all__ = ["spec_table", "spec_entry", "spec_start", "spec_base"]
+if TYPE_CHECKING:  # pragma: no cover
+    from edmsim.simulation.experiments import Model
+
+__all__ = ["spec_table", "spec_entry", "spec_start", "spec_base", "spec_number", "spec_integer", "spec_model_and_base"]
 
 
 def spec_table(doc: Mapping[str, Any], name: str, allowed: Collection[str] | None = None) -> dict[str, Any]:
@@ -79,3 +83,30 @@ def spec_base(start: SystemParams, doc: Mapping[str, Any]) -> SystemParams:
         return start.with_values(overrides)
     except ParameterError as err:
         raise ParameterError(f"[base]: {err}") from None
+
+
+def spec_number(name: str, value: Any, *, positive: bool = False) -> float:
+    """``value`` of spec field ``name`` as a finite number (> 0 if ``positive``), or a one-sentence refusal."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ParameterError(f"{name} = {value!r:.80} has the wrong type: expected a finite number.")
+    if positive and value <= 0:
+        raise ParameterError(f"{name} = {value!r:.80} is not allowed: it must be > 0.")
+    return float(value)
+
+
+def spec_integer(name: str, value: Any, minimum: int, maximum: int) -> int:
+    """``value`` of spec field ``name`` as a whole number in ``[minimum, maximum]``, or a one-sentence refusal."""
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+        raise ParameterError(
+            f"{name} = {value!r:.80} is not allowed: it must be a whole number from {minimum} to {maximum}."
+        )
+    return value
+
+
+def spec_model_and_base(name: str, table: dict[str, Any], root: Path | str) -> tuple[Model, SystemParams]:
+    """The ``model`` of a ``[tune]`` or ``[fit]`` table and the parameters it starts from: its
+    ``preset`` or its ``config`` file (relative to ``root``), never both."""
+    model = table.get("model", "nonlinear")
+    if model not in ("linear", "nonlinear"):
+        raise ParameterError(f"{name}.model = {model!r:.80} is not allowed: choose 'linear' or 'nonlinear'.")
+    return model, spec_start(name, table, Path(root))

@@ -64,8 +64,9 @@ from edmsim.simulation.experiments import simulate
 from edmsim.simulation.result import SimulationResult
 from edmsim.studies.compare import DRIVE_SCATTER, Contender, Scatter, perturbed_plants, signed_rank_holm
 from edmsim.studies.pulse_analysis import STATE_NAMES, confidence_interval
+from edmsim.studies.search import Bound, evolve, parameter_value
 from edmsim.studies.sweep import connect_scheduler
-from edmsim.studies.tune import PENALTY, Bound, evolve
+from edmsim.studies.tune import PENALTY
 
 __all__ = [
     "ALPHA", "BASELINE", "CONTENDERS", "DURATION_S", "LEAD_IN_S", "MACHINING_SCATTER", "MEASURES", "REFERENCE",
@@ -290,8 +291,9 @@ def tune_kind(
     tuning ``units`` (each a pulse seed and plant values) with a mean short ratio at most
     ``bound_short_ratio``."""
     bounds = contender.bounds
-    start_values = {b.path: min(max(_value(_with_kind(base, contender.kind), b.path), b.low), b.high) for b in bounds}
-    start_params = _with_kind(base, contender.kind).with_values(start_values)
+    kind_base = _with_kind(base, contender.kind)
+    start_values = {b.path: min(max(parameter_value(kind_base, b.path), b.low), b.high) for b in bounds}
+    start_params = kind_base.with_values(start_values)
     start = np.array([b.to_search(start_values[b.path]) for b in bounds])
     history: list[dict[str, Any]] = []
 
@@ -323,11 +325,6 @@ def tune_kind(
     values = {b.path: float(best[b.path]) for b in bounds}
     return TunedKind(contender, start_params.with_values(values), values, float(best["cost"]),
                      float(best["mrr_mm3_per_min"]), float(best["short_ratio"]), len(table), bool(best["feasible"]))
-
-
-def _value(params: SystemParams, path: str) -> float:
-    section, _, key = path.partition(".")
-    return float(getattr(getattr(params, section), key))
 
 
 # --- statistics ---------------------------------------------------------------------------------------

@@ -85,7 +85,8 @@ from edmsim.reporting.markdown import markdown_table
 from edmsim.simulation.batch import simulate_batch
 from edmsim.simulation.experiments import EXPERIMENTS, Model, simulate
 from edmsim.simulation.result import SimulationResult
-from edmsim.studies.tune import OBJECTIVES, PENALTY, Bound, TuneSpec, duration_path, tune, violations
+from edmsim.studies.search import Bound
+from edmsim.studies.tune import OBJECTIVES, PENALTY, TuneSpec, duration_path, tune, violations
 
 __all__ = [
     "ALPHA", "CONTENDERS", "DRIVE_SCATTER", "HORIZON_S", "OUTPUT_INTERVAL_S", "PLANT_SCATTER",

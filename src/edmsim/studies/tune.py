@@ -46,18 +46,19 @@ import pandas as pd
 from edmsim.components.controllers import controller_label
 from edmsim.components.servo_drive import input_range_v
 from edmsim.config.blocks import SystemParams, block_fields
-from edmsim.config.spec_tables import spec_base, spec_start, spec_table
+from edmsim.config.spec_tables import spec_base, spec_integer, spec_model_and_base, spec_number, spec_table
 from edmsim.config.toml import read_toml, to_toml
 from edmsim.errors import ParameterError
 from edmsim.io.files import write_atomic, write_json
 from edmsim.io.provenance import check_folder
 from edmsim.simulation.batch import simulate_batch
-from edmsim.simulation.experiments import Model, experiment_spec, simulate
+from edmsim.simulation.experiments import experiment_spec, simulate
 from edmsim.simulation.result import SimulationResult
-from edmsim.studies.sweep import MAX_CHUNK_SIZE, Uniform, check_run_count, connect_scheduler, parse_parameter
+from edmsim.studies.search import Bound, evolve, generation_size, parameter_value, parse_bound
+from edmsim.studies.sweep import MAX_CHUNK_SIZE, check_run_count, connect_scheduler
 
-__all__ = ["OBJECTIVES", "PENALTY", "Bound", "TuneSpec", "TuneResult", "violations", "parse_tune_spec",
-           "load_tune_spec", "tune", "run_tune", "evolve"]
+__all__ = ["OBJECTIVES", "PENALTY", "TuneSpec", "TuneResult", "violations", "parse_tune_spec",
+           "load_tune_spec", "tune", "run_tune"]
 
 OBJECTIVES: dict[str, tuple[str, float]] = {
     "itae": ("itae_{u}_s2", 1e-15),
@@ -70,24 +71,6 @@ OBJECTIVES: dict[str, tuple[str, float]] = {
 
 PENALTY = 1e3
 """An infeasible candidate costs this times the sum of the objective's weights (above any feasible cost)."""
-
-
-@dataclass(frozen=True)
-class Bound:
-    """A tuned parameter: dotted path and range (searched on a log scale if ``log``)."""
-
-    path: str
-    low: float
-    high: float
-    log: bool = False
-
-    def to_search(self, value: float) -> float:
-        """The parameter ``value`` on the search axis (its log10 for a log bound)."""
-        return math.log10(value) if self.log else value
-
-    def from_search(self, value: float) -> float:
-        """The parameter value of a point ``value`` on the search axis."""
-        return 10.0**value if self.log else value
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -136,7 +119,7 @@ class TuneSpec:
 
     def start(self) -> np.ndarray:
         """The start point in search coordinates: the base values, clipped into the ranges."""
-        values = [_value(self.base, b.path) for b in self.parameters]
+        values = [parameter_value(self.base, b.path) for b in self.parameters]
         return np.array([b.to_search(min(max(v, b.low), b.high)) for b, v in zip(self.parameters, values, strict=True)])
 
     def candidate(self, x: Sequence[float] | np.ndarray) -> SystemParams:
@@ -148,22 +131,11 @@ class TuneSpec:
         if not self.robust_samples:
             return [{}]
         rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(1,)))
-        base = {path: _value(self.base, path) for path in self.spread}
+        base = {path: parameter_value(self.base, path) for path in self.spread}
         return [
             {path: base[path] * (1.0 + rel * rng.uniform(-1.0, 1.0)) for path, rel in self.spread.items()}
             for _ in range(self.robust_samples)
         ]
-
-
-def generation_size(population: int, parameters: int) -> int:
-    """The candidates of one generation of :func:`evolve`: ``population`` per parameter, at
-    least 5 (SciPy's ``differential_evolution``)."""
-    return max(5, population * parameters)
-
-
-def _value(params: SystemParams, path: str) -> float:
-    section, _, key = path.partition(".")
-    return float(getattr(getattr(params, section), key))
 
 
 def duration_path(experiment: str) -> str:
@@ -320,45 +292,6 @@ def _dask_runner(spec: TuneSpec, client: Any) -> Callable[[list[SystemParams]], 
     return run
 
 
-def evolve(
-    evaluate: Callable[[np.ndarray], np.ndarray], parameters: Sequence[Bound], start: np.ndarray, *,
-    generations: int, population: int, seed: int, progress: str | None = None,
-) -> Any:
-    """SciPy's ``differential_evolution`` over ``parameters`` (search coordinates), a whole
-    generation per call of ``evaluate`` (columns are candidates), ``start`` in the first
-    generation, reproducible from ``seed``; ``progress`` names a progress bar on stderr."""
-    from scipy.optimize import Bounds, OptimizeResult, differential_evolution
-
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=generations, desc=progress, unit="generation")
-
-    def advance(intermediate_result: OptimizeResult) -> None:
-        """One generation done: move the progress bar."""
-        if bar is not None:
-            bar.update(1)
-
-    try:
-        return differential_evolution(
-            evaluate,  # type: ignore[arg-type]  # vectorized=True: it costs all columns; the stubs type one point
-            Bounds([b.to_search(b.low) for b in parameters], [b.to_search(b.high) for b in parameters]),
-            maxiter=generations,
-            popsize=population,
-            rng=np.random.default_rng(seed),
-            x0=start,
-            tol=0.0,
-            polish=False,
-            vectorized=True,
-            updating="deferred",
-            callback=advance,
-        )
-    finally:
-        if bar is not None:
-            bar.close()
-
-
 def tune(spec: TuneSpec, *, scheduler: str | None = None, progress: bool = False) -> TuneResult:
     """Run the optimisation of ``spec`` (here, or on the Dask ``scheduler``), then, with a
     ``validation_duration_s``, the validation of its best candidates on that horizon."""
@@ -420,59 +353,6 @@ def _validate(spec: TuneSpec, evaluate: _Evaluator, ranked: pd.DataFrame) -> pd.
 
 
 # --- the spec file ------------------------------------------------------------------------------------
-def _number(name: str, value: Any, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ParameterError(f"{name} = {value!r:.80} has the wrong type: expected a finite number.")
-    if positive and value <= 0:
-        raise ParameterError(f"{name} = {value!r:.80} is not allowed: it must be > 0.")
-    return float(value)
-
-
-def _integer(name: str, value: Any, minimum: int, maximum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
-        raise ParameterError(
-            f"{name} = {value!r:.80} is not allowed: it must be a whole number from {minimum} to {maximum}."
-        )
-    return value
-
-
-def _is_numeric(path: str) -> bool:
-    section, _, key = path.partition(".")
-    field = block_fields(section).get(key)
-    return field is not None and field.type == "float" and section != "solver"
-
-
-def is_tunable(path: str, base: SystemParams) -> bool:
-    """Whether ``path`` names a real-valued parameter of ``base`` outside the solver block
-    (for the controller, a field of ``base``'s controller kind)."""
-    section, _, key = path.partition(".")
-    return _is_numeric(path) and (section != "controller" or key in set(type(base.controller).__dataclass_fields__))
-
-
-def _bound(path: str, entry: Any, base: SystemParams) -> Bound:
-    if not _is_numeric(path):
-        raise ParameterError(
-            f"parameters.{path} cannot be tuned: name a numeric parameter such as 'controller.kp_v_per_m'."
-        )
-    if not is_tunable(path, base):
-        raise ParameterError(
-            f"parameters.{path} is not a parameter of the {base.controller.kind!r} controller: set [tune] controller "
-            "or pick one of its fields."
-        )
-    r = parse_parameter(path, entry, "lhs")  # the sweep's { low, high [, scale] } range, with its checks
-    assert isinstance(r, Uniform)  # what method "lhs" parses
-    return Bound(path, r.low, r.high, r.log)
-
-
-def _spec_model_and_base(name: str, table: dict[str, Any], root: Path | str) -> tuple[Model, SystemParams]:
-    """The ``model`` of a ``[tune]`` or ``[fit]`` table and the parameters it starts from: its
-    ``preset`` or its ``config`` file (relative to ``root``), never both."""
-    model = table.get("model", "nonlinear")
-    if model not in ("linear", "nonlinear"):
-        raise ParameterError(f"{name}.model = {model!r:.80} is not allowed: choose 'linear' or 'nonlinear'.")
-    return model, spec_start(name, table, Path(root))
-
-
 def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path | str = ".") -> TuneSpec:
     """A :class:`TuneSpec` from a parsed TOML document: ``[tune]``, ``[objective]``,
     ``[parameters]``, optional ``[base]`` and ``[spread]``; every error is one sentence."""
@@ -490,11 +370,11 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
             raise ParameterError(
                 f"tune.experiment = {experiment!r:.80} is not allowed: choose 'servo' or 'edm' (a closed loop)."
             )
-        model, base = _spec_model_and_base("tune", t, root)
+        model, base = spec_model_and_base("tune", t, root)
         if "controller" in t:
             base = base.with_values({"controller.kind": t["controller"]})
         base = spec_base(base, doc)
-        parameters = tuple(_bound(path, entry, base) for path, entry in spec_table(doc, "parameters").items())
+        parameters = tuple(parse_bound(path, entry, base) for path, entry in spec_table(doc, "parameters").items())
         if not parameters:
             raise ParameterError(
                 "[parameters] is empty: name at least one parameter to tune, "
@@ -508,7 +388,7 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
         for name, weight in objective.items():
             if name not in OBJECTIVES:
                 raise ParameterError(f"objective.{name} is unknown: choose from {', '.join(OBJECTIVES)}.")
-            _number(f"objective.{name}", weight, positive=True)
+            spec_number(f"objective.{name}", weight, positive=True)
         spread = {}
         for path, rel in spec_table(doc, "spread").items():
             section, _, key = path.partition(".")
@@ -518,18 +398,18 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
                     f"spread.{path} is not allowed: "
                     "scatter a plant parameter (motor, friction, dead_zone, backlash, drivetrain)."
                 )
-            spread[path] = _number(f"spread.{path}", rel, positive=True)
+            spread[path] = spec_number(f"spread.{path}", rel, positive=True)
             if spread[path] >= 1.0:
                 raise ParameterError(f"spread.{path} = {rel!r:.80} is not allowed: a relative spread must be < 1.")
         robust = t.get("robust", "mean")
         if robust not in ("mean", "worst"):
             raise ParameterError(f"tune.robust = {robust!r:.80} is not allowed: choose 'mean' or 'worst'.")
-        samples = _integer("tune.robust_samples", t.get("robust_samples", 8 if spread else 0), 0, 1000)
+        samples = spec_integer("tune.robust_samples", t.get("robust_samples", 8 if spread else 0), 0, 1000)
         if spread and not samples:
             raise ParameterError("tune.robust_samples = 0 is not allowed with a [spread]: give at least 1 sample.")
         validation = t.get("validation_duration_s")
         if validation is not None:
-            validation = _number("tune.validation_duration_s", validation, positive=True)
+            validation = spec_number("tune.validation_duration_s", validation, positive=True)
         elif "validation_candidates" in t:
             raise ParameterError(
                 "tune.validation_candidates needs tune.validation_duration_s: the horizon they are validated on."
@@ -537,13 +417,14 @@ def parse_tune_spec(doc: dict[str, Any], source: str = "tune spec", root: Path |
         return TuneSpec(
             experiment=experiment, model=model, base=base, parameters=parameters,
             objective={k: float(v) for k, v in objective.items()},
-            generations=_integer("tune.generations", t.get("generations", 20), 1, 10_000),
-            population=_integer("tune.population", t.get("population", 8), 2, 1000),
-            seed=_integer("tune.seed", t.get("seed", 0), 0, 2**63 - 1),
+            generations=spec_integer("tune.generations", t.get("generations", 20), 1, 10_000),
+            population=spec_integer("tune.population", t.get("population", 8), 2, 1000),
+            seed=spec_integer("tune.seed", t.get("seed", 0), 0, 2**63 - 1),
             robust_samples=samples, robust=robust, spread=spread,
-            max_tail_swing_m=_number("tune.max_tail_swing_m", t.get("max_tail_swing_m", 1e-6), positive=True),
+            max_tail_swing_m=spec_number("tune.max_tail_swing_m", t.get("max_tail_swing_m", 1e-6), positive=True),
             validation_duration_s=validation,
-            validation_candidates=_integer("tune.validation_candidates", t.get("validation_candidates", 8), 1, 1000),
+            validation_candidates=spec_integer("tune.validation_candidates", t.get("validation_candidates", 8),
+                                               1, 1000),
         )
     except ParameterError as err:
         raise ParameterError(f"{source}: {err}") from None

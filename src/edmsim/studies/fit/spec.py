@@ -36,22 +36,13 @@ import pandas as pd
 
 from edmsim.components.servo_drive import input_range_v
 from edmsim.config.blocks import SystemParams
-from edmsim.config.spec_tables import spec_base, spec_entry, spec_table
+from edmsim.config.spec_tables import spec_base, spec_entry, spec_integer, spec_model_and_base, spec_number, spec_table
 from edmsim.config.toml import open_regular, read_toml
 from edmsim.errors import ParameterError, PlausibilityWarning
 from edmsim.simulation.experiments import EXPERIMENTS, Model, experiment_spec
 from edmsim.solver.metrics import metric_names
+from edmsim.studies.search import Bound, generation_size, is_tunable, parameter_value, parse_bound
 from edmsim.studies.sweep import MAX_CHUNK_SIZE, check_run_count
-from edmsim.studies.tune import (
-    Bound,
-    _bound,
-    _integer,
-    _number,
-    _spec_model_and_base,
-    _value,
-    generation_size,
-    is_tunable,
-)
 
 __all__ = [
     "COMMAND",
@@ -202,14 +193,14 @@ class FitSpec:
         return np.array([b.to_search(min(max(self._base_value(b.path), b.low), b.high)) for b in self.parameters])
 
     def _base_value(self, path: str) -> float:
-        value = _value(self.base, path)
-        return value / _value(self.base, self.times[path]) if path in self.times else value
+        value = parameter_value(self.base, path)
+        return value / parameter_value(self.base, self.times[path]) if path in self.times else value
 
     def values(self, x: Sequence[float] | np.ndarray) -> dict[str, float]:
         """The parameter values of search point ``x`` (a ``times`` factor multiplied out)."""
         searched = {b.path: b.from_search(v) for b, v in zip(self.parameters, x, strict=True)}
         plain = {p: v for p, v in searched.items() if p not in self.times}
-        return plain | {p: searched[p] * plain.get(of, _value(self.base, of)) for p, of in self.times.items()}
+        return plain | {p: searched[p] * plain.get(of, parameter_value(self.base, of)) for p, of in self.times.items()}
 
     def candidate(self, x: Sequence[float] | np.ndarray) -> SystemParams:
         """The parameter set of search point ``x``."""
@@ -361,7 +352,8 @@ def _data_set(k: int, entry: Any, root: Path, base: SystemParams) -> DataSet:
             f"{name}.sigma = {sigma_entry!r:.80} is not allowed: give a noise level (SI) for some of its signals."
         )
     sigma = {
-        s: (_number(f"{name}.sigma.{s}", sigma_entry[s], positive=True) if s in sigma_entry else None) for s in signals
+        s: (spec_number(f"{name}.sigma.{s}", sigma_entry[s], positive=True) if s in sigma_entry else None)
+        for s in signals
     }
     data = DataSet(str(path), experiment, time, columns, sigma, dict(changes), command)
     _check_scale(f"{name}: {path.name}", run, data)
@@ -412,7 +404,7 @@ def _target(k: int, entry: Any) -> Target:
             )
         terms.append((g[0] is not None, experiment, "linear" if model == "linear" else "nonlinear", metric))
     bounds = {
-        key: _number(f"{name}.{key}", entry[key], positive=True) for key in ("low", "high", "near") if key in entry
+        key: spec_number(f"{name}.{key}", entry[key], positive=True) for key in ("low", "high", "near") if key in entry
     }
     if not bounds:
         raise ParameterError(
@@ -430,8 +422,8 @@ def _target(k: int, entry: Any) -> Target:
         low=bounds.get("low"),
         high=bounds.get("high"),
         near=bounds.get("near"),
-        tolerance=_number(f"{name}.tolerance", entry.get("tolerance", 0.05), positive=True),
-        weight=_number(f"{name}.weight", entry.get("weight", 1.0), positive=True),
+        tolerance=spec_number(f"{name}.tolerance", entry.get("tolerance", 0.05), positive=True),
+        weight=spec_number(f"{name}.weight", entry.get("weight", 1.0), positive=True),
         groups=_groups(f"{name}.group", entry.get("group", claim)),
         constraint=_flag(f"{name}.constraint", entry.get("constraint", False)),
     )
@@ -459,12 +451,12 @@ def parse_fit_spec(doc: dict[str, Any], source: str = "fit spec", root: Path | s
             raise ParameterError(f"unknown table {sorted(unknown)[0]!r}; allowed: fit, parameters, base, data, target.")
         f = spec_table(doc, "fit", ("preset", "config", "model", "generations", "population", "seed",
                                     "max_evaluations", "starts", "refine", "interval_level"))
-        model, base = _spec_model_and_base("fit", f, root)
+        model, base = spec_model_and_base("fit", f, root)
         base = spec_base(base, doc)
         free, fixed, times = [], {}, {}
         for path, entry in spec_table(doc, "parameters").items():
             if isinstance(entry, dict) and set(entry) == {"value"}:
-                fixed[path] = _number(f"parameters.{path}.value", entry["value"])
+                fixed[path] = spec_number(f"parameters.{path}.value", entry["value"])
             else:
                 if isinstance(entry, dict) and "times" in entry:
                     entry = dict(entry)
@@ -475,7 +467,7 @@ def parse_fit_spec(doc: dict[str, Any], source: str = "fit spec", root: Path | s
                             'e.g. times = "friction.coulomb_torque_nm".'
                         )
                     times[path] = of
-                free.append(_bound(path, entry, base))
+                free.append(parse_bound(path, entry, base))
         if not free:
             raise ParameterError(
                 "[parameters] has no free parameter: give at least one range, e.g. "
@@ -501,12 +493,12 @@ def parse_fit_spec(doc: dict[str, Any], source: str = "fit spec", root: Path | s
             model=model,
             data=data,
             targets=targets,
-            generations=_integer("fit.generations", f.get("generations", 20), 1, 10_000),
-            population=_integer("fit.population", f.get("population", 8), 2, 1000),
-            seed=_integer("fit.seed", f.get("seed", 0), 0, 2**63 - 1),
-            max_evaluations=_integer("fit.max_evaluations", f.get("max_evaluations", 10_000), 1, 10_000_000),
-            starts=_integer("fit.starts", f.get("starts", STARTS_PER_PARAMETER * len(free)), 0, 100_000),
-            refine=_integer("fit.refine", f.get("refine", 4), 0, 1000),
+            generations=spec_integer("fit.generations", f.get("generations", 20), 1, 10_000),
+            population=spec_integer("fit.population", f.get("population", 8), 2, 1000),
+            seed=spec_integer("fit.seed", f.get("seed", 0), 0, 2**63 - 1),
+            max_evaluations=spec_integer("fit.max_evaluations", f.get("max_evaluations", 10_000), 1, 10_000_000),
+            starts=spec_integer("fit.starts", f.get("starts", STARTS_PER_PARAMETER * len(free)), 0, 100_000),
+            refine=spec_integer("fit.refine", f.get("refine", 4), 0, 1000),
             interval_level=_level(f.get("interval_level", 0.95)),
         )
     except ParameterError as err:
@@ -514,7 +506,7 @@ def parse_fit_spec(doc: dict[str, Any], source: str = "fit spec", root: Path | s
 
 
 def _level(value: Any) -> float:
-    level = _number("fit.interval_level", value)
+    level = spec_number("fit.interval_level", value)
     if not 0.5 <= level <= 0.999:
         raise ParameterError(f"fit.interval_level = {value!r} is not allowed: give a probability from 0.5 to 0.999.")
     return level

@@ -25,7 +25,7 @@ from edmsim.reporting.markdown import markdown_table
 from edmsim.simulation.batch import simulate_batch
 from edmsim.simulation.experiments import Model
 from edmsim.studies.fit.spec import NEAR_WEIGHT, FitSpec, Target
-from edmsim.studies.tune import evolve
+from edmsim.studies.search import evolve
 
 __all__ = ["TargetFit", "fit_targets", "target_report"]
 
