@@ -70,7 +70,7 @@ def test_worker_killed_mid_sweep_loses_and_duplicates_no_variant(
 ) -> None:
     out = tmp_path / "killed"
     written: list[int] = []
-    write_chunk = edmsim.studies.sweep._write_chunk
+    write_chunk = edmsim.studies.sweep.run._write_chunk
 
     def slow_write(path: Path, table: pd.DataFrame) -> None:
         """Write slowly, so that results wait on the workers when one of them is killed."""
@@ -78,7 +78,7 @@ def test_worker_killed_mid_sweep_loses_and_duplicates_no_variant(
         written.append(int(path.stem.removeprefix("chunk_")))
         write_chunk(path, table)
 
-    monkeypatch.setattr(edmsim.studies.sweep, "_write_chunk", slow_write)
+    monkeypatch.setattr(edmsim.studies.sweep.run, "_write_chunk", slow_write)
     killed: dict[str, object] = {}
 
     def kill_a_busy_worker() -> None:

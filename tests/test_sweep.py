@@ -369,7 +369,7 @@ RESUME_SPEC = GRID_SPEC.replace("chunk_size = 5", "chunk_size = 2").replace(
 
 SLOW_RUN = """
 import sys, time
-import edmsim.studies.sweep as sweep
+import edmsim.studies.sweep.run as sweep
 run_chunk = sweep.run_chunk
 def slow_chunk(spec, index):
     time.sleep(0.3)
@@ -402,15 +402,15 @@ def test_killed_sweep_resumes_without_recomputing_and_equals_an_uninterrupted_ru
     assert 3 <= len(before) < 12
 
     computed: list[int] = []
-    run_chunk = edmsim.studies.sweep.run_chunk
-    monkeypatch.setattr(edmsim.studies.sweep, "run_chunk", lambda s, k: computed.append(k) or run_chunk(s, k))
+    run_chunk = edmsim.studies.sweep.run.run_chunk
+    monkeypatch.setattr(edmsim.studies.sweep.run, "run_chunk", lambda s, k: computed.append(k) or run_chunk(s, k))
     run_sweep(spec, out, progress=False)
     finished_before = {int(name[6:12]) for name in before}
     assert sorted(computed) == sorted(set(range(12)) - finished_before)
     after = chunk_stamps(out)
     assert all(after[name] == stamp for name, stamp in before.items())
 
-    monkeypatch.setattr(edmsim.studies.sweep, "run_chunk", run_chunk)
+    monkeypatch.setattr(edmsim.studies.sweep.run, "run_chunk", run_chunk)
     fresh = run_sweep(spec, tmp_path / "fresh", progress=False)
     assert (out / "metrics.parquet").read_bytes() == (fresh / "metrics.parquet").read_bytes()
     assert xr.load_dataset(out / "metrics.nc", engine="h5netcdf").identical(
@@ -421,7 +421,7 @@ def test_killed_sweep_resumes_without_recomputing_and_equals_an_uninterrupted_ru
 def test_rerun_of_a_finished_sweep_recomputes_nothing(grid_sweep: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     before = chunk_stamps(grid_sweep)
     table = (grid_sweep / "metrics.parquet").read_bytes()
-    monkeypatch.setattr(edmsim.studies.sweep, "run_chunk", lambda s, k: pytest.fail(f"chunk {k} was recomputed"))
+    monkeypatch.setattr(edmsim.studies.sweep.run, "run_chunk", lambda s, k: pytest.fail(f"chunk {k} was recomputed"))
     run_sweep(grid_sweep / "spec.toml", grid_sweep, progress=False)
     assert chunk_stamps(grid_sweep) == before
     assert (grid_sweep / "metrics.parquet").read_bytes() == table
@@ -430,7 +430,7 @@ def test_rerun_of_a_finished_sweep_recomputes_nothing(grid_sweep: Path, monkeypa
 def test_chunk_file_is_written_atomically_by_name(tmp_path: Path) -> None:
     spec = spec_of(GRID_SPEC)
     path = chunk_path(tmp_path, 2)
-    edmsim.studies.sweep._write_chunk(path, edmsim.studies.sweep.run_chunk(spec, 2))
+    edmsim.studies.sweep.run._write_chunk(path, edmsim.studies.sweep.run.run_chunk(spec, 2))
     assert path.name == "chunk_000002.parquet" and list(pd.read_parquet(path)["variant"]) == [10, 11]
     assert [p.name for p in path.parent.iterdir()] == [path.name]
 

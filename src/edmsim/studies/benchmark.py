@@ -62,10 +62,10 @@ from edmsim.io.files import write_atomic, write_json
 from edmsim.reporting.markdown import markdown_table
 from edmsim.simulation.experiments import simulate
 from edmsim.simulation.result import SimulationResult
+from edmsim.studies.cluster import connect_scheduler
 from edmsim.studies.compare import DRIVE_SCATTER, Contender, Scatter, perturbed_plants, signed_rank_holm
 from edmsim.studies.pulse_analysis import STATE_NAMES, confidence_interval
 from edmsim.studies.search import Bound, evolve, parameter_value
-from edmsim.studies.sweep import connect_scheduler
 from edmsim.studies.tune import PENALTY
 
 __all__ = [

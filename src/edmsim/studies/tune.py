@@ -54,8 +54,9 @@ from edmsim.io.provenance import check_folder
 from edmsim.simulation.batch import simulate_batch
 from edmsim.simulation.experiments import experiment_spec, simulate
 from edmsim.simulation.result import SimulationResult
+from edmsim.studies.cluster import connect_scheduler
 from edmsim.studies.search import Bound, evolve, generation_size, parameter_value, parse_bound
-from edmsim.studies.sweep import MAX_CHUNK_SIZE, check_run_count, connect_scheduler
+from edmsim.studies.sweep import MAX_CHUNK_SIZE, check_run_count
 
 __all__ = ["OBJECTIVES", "PENALTY", "TuneSpec", "TuneResult", "violations", "parse_tune_spec",
            "load_tune_spec", "tune", "run_tune"]
