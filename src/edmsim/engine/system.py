@@ -12,25 +12,27 @@ disk cache serves a warm start and an edited component gets a fresh kernel, neve
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from edmsim.compiler.cache_folder import kernel_cache_dir
 from edmsim.compiler.kernel_cache import load_module
 from edmsim.components.base import Component, Guard
+from edmsim.engine.session import RunSession
 from edmsim.solver import status as S
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SolverParams, SystemParams
 
-__all__ = ["System", "KernelRun", "WiringError", "kernel_cache_dir"]
+__all__ = ["System", "KernelRun", "WiringError", "instance", "kernel_cache_dir"]
 
 _PACKAGE = Path(__file__).resolve().parent.parent
 _TEMPLATE = _PACKAGE / "solver" / "hybrid.py"
@@ -215,58 +217,20 @@ class System:
         signals: Sequence[str] | None = None, progress: bool = False,
     ) -> KernelRun:
         """Integrate from ``x0`` (default :meth:`initial_state`) for ``duration_s``, recording
-        ``signals`` (default: all, in the order of :attr:`signal_names`). With ``progress`` a
-        bar on stderr shows the simulated time once the run has taken 2 s; the run goes in
-        pieces of output rows then, with exactly the steps of one call."""
-        mod = self.module
-        names = self.signal_names if signals is None else tuple(signals)
-        sel = np.array([self.signal_index(name) for name in names], dtype=np.int64)
+        ``signals`` (default: all, in the order of :attr:`signal_names`), in a
+        :class:`~edmsim.engine.session.RunSession`. With ``progress`` a bar on stderr shows
+        the simulated time once the run has taken 2 s; the run goes in pieces of output rows
+        then, with exactly the steps of one call."""
+        session = RunSession(self, p, solver, signals=signals)
         x0 = self.initial_state(p) if x0 is None else np.asarray(x0, dtype=float)
-        dt = solver.output_interval_s
         # a row per signal (the kernel writes every column, NaN if failed): transposed, a column-major table
-        out = np.empty((sel.size, mod.output_rows(duration_s, dt)))
-        sig = np.empty((1, self.n_signals))
-        stats = np.zeros(S.N_STATS, dtype=np.int64)
-        work = np.zeros((mod.N_WORK, self.n_states))
-        mode, mem = np.zeros(max(self.n_modes, 1), np.int64), np.zeros(max(self.n_memory, 1))
-        g = np.zeros((mod.N_GUARD_ROWS, max(self.n_guards, 1)))
-        args = (solver.rtol, self.atol(solver), solver.max_step_s, int(solver.max_steps), S.METHODS[solver.method])
-        if not progress:
-            status = mod.integrate(p, x0, duration_s, dt, *args, out, sel, sig, stats, work, mode, mem, g)
+        out = np.empty((session.sel.size, self.module.output_rows(duration_s, solver.output_interval_s)))
+        if progress:
+            status = _run_in_pieces(session, x0, duration_s, out)
         else:
-            status = self._run_in_pieces(p, x0, duration_s, dt, args, out, sel, sig, stats, work, mode, mem, g)
-        stats_by_name = dict(zip(S.STATS_NAMES, (int(s) for s in stats), strict=True))
-        return KernelRun(self, names, out.T, work[0].copy(), stats_by_name, int(status))
-
-    def _run_in_pieces(self, p: np.ndarray, x0: np.ndarray, duration_s: float, dt: float, args: tuple[Any, ...],
-                       out: np.ndarray, sel: np.ndarray, sig: np.ndarray, stats: np.ndarray, work: np.ndarray,
-                       mode: np.ndarray, mem: np.ndarray, g: np.ndarray) -> int:
-        from tqdm import tqdm
-
-        mod = self.module
-        work[0] = x0
-        if not mod.start(work[0], mode, mem, p, g[1]):
-            out[:] = np.nan
-            return S.STATUS_TOO_MANY_EVENTS
-        mod.emit(0.0, work[0], mode, mem, p, sig, sel, out, 0)
-        mod.fresh_solver(work, min(args[2], 1e-7, duration_s))
-        rows, t, fresh, n_out = 1, 0.0, True, out.shape[1]
-        piece = max(4096, n_out // 200)
-        bar = None  # started after the first piece, so that compiling the kernel is not counted
-        try:
-            while rows < n_out:
-                status, written, t_new = mod.advance(p, t, duration_s, dt, rows, *args, out, rows, n_out - rows, sel,
-                                                     sig, stats, work, mode, mem, g, piece, fresh)
-                if status != S.STATUS_OK:
-                    return int(status)
-                if bar is None:
-                    bar = tqdm(total=duration_s, unit="s", unit_scale=True, desc="simulated", delay=2.0, leave=False)
-                bar.update(t_new - t)
-                rows, t, fresh = rows + written, t_new, False
-        finally:
-            if bar is not None:
-                bar.close()
-        return S.STATUS_OK
+            status = session.integrate(duration_s, out, x0)
+        stats_by_name = dict(zip(S.STATS_NAMES, (int(s) for s in session.stats), strict=True))
+        return KernelRun(self, session.signal_names, out.T, session.work[0].copy(), stats_by_name, status)
 
     # --- the generated module ---------------------------------------------------------------------
     @cached_property
@@ -278,6 +242,55 @@ class System:
     def source(self) -> str:
         """The generated module's text (model functions, then the integrator)."""
         return _generate(self) + "\n\n# --- the generic integrator, edmsim/solver/hybrid.py ---\n" + _template_source()
+
+
+def _identifier(wire: str) -> str:
+    """The Python name of ``wire`` in the generated code (an instance's ``x.`` prefix as ``x__``)."""
+    return wire.replace(".", "__")
+
+
+def instance(component: Component, namespace: str, *, connect: Mapping[str, str] | None = None,
+             pack: Callable[[SystemParams], Sequence[float]] | None = None) -> Component:
+    """``component`` as the instance ``namespace`` of it, so that one component can appear
+    more than once in a system (two axes from the same parts).
+
+    The instance is named ``namespace.name``; each of its wires, states, modes, guards and
+    signals is ``namespace.`` + its own name, so that the instances of one namespace wire to
+    each other as the plain components do, and never to another namespace's. ``connect``
+    binds an input to a wire outside the namespace instead (input name -> wire name);
+    ``pack`` gives the instance its own parameter values (default: the component's).
+
+    >>> from edmsim.components import servo_drive
+    >>> x = instance(servo_drive.COMPONENT, "x")
+    >>> x.name, x.inputs[0].name, x.outputs[0]
+    ('x.servo_drive', 'x.voltage_cmd_v', 'x.electrode_position_m')
+    """
+    if not namespace.isidentifier():
+        raise WiringError(f"namespace = {namespace!r} is not allowed: it must be a Python identifier such as 'x_axis'.")
+    connect = dict(connect or {})
+    unknown = sorted(set(connect) - {i.name for i in component.inputs})
+    if unknown:
+        raise WiringError(f"connect names {unknown}, which are not inputs of {component.name!r}: "
+                          f"{[i.name for i in component.inputs]}.")
+
+    def wire(name: str) -> str:
+        return connect.get(name, f"{namespace}.{name}")
+
+    def local(name: str) -> str:
+        return f"{namespace}.{name}"
+
+    return dataclasses.replace(
+        component,
+        name=local(component.name),
+        pack=component.pack if pack is None else pack,
+        states=tuple(dataclasses.replace(s, name=local(s.name)) for s in component.states),
+        modes=tuple(dataclasses.replace(m, name=local(m.name)) for m in component.modes),
+        guards=tuple(dataclasses.replace(g, name=local(g.name)) for g in component.guards),
+        inputs=tuple(dataclasses.replace(i, name=wire(i.name)) for i in component.inputs),
+        feedthrough=tuple(wire(name) for name in component.feedthrough),
+        outputs=tuple(local(name) for name in component.outputs),
+        signals=tuple(dataclasses.replace(s, name=local(s.name)) for s in component.signals),
+    )
 
 
 def _generate(system: System) -> str:
@@ -300,14 +313,14 @@ def _generate(system: System) -> str:
     def value(c: Component, wire: str) -> str:
         i = next(i for i in c.inputs if i.name == wire)
         if wire in wires:
-            return wire
+            return _identifier(wire)
         assert i.default is not None  # an unwired input without a default is refused at wiring
         return _literal(i.default)
 
     def inputs(c: Component) -> str:
         return "".join(f", {value(c, i.name)}" for i in c.inputs)
 
-    unpack = f"    {', '.join(wires)}, = _wires(t, x, mode, mem, p)"
+    unpack = f"    {', '.join(map(_identifier, wires))}, = _wires(t, x, mode, mem, p)"
     L: list[str] = [
         f'"""Generated by edmsim.engine.system for {system!r}; do not edit (it is rebuilt from its sources)."""',
         "",
@@ -338,8 +351,8 @@ def _generate(system: System) -> str:
     for c in comps:
         if c.outputs:
             feed = "".join(f", {value(c, w)}" for w in (i.name for i in c.inputs) if w in c.feedthrough)
-            L.append(f"    {', '.join(c.outputs)}, = {alias[c.name]}.outputs({head(c)}{feed})")
-    L.append(f"    return ({', '.join(wires)},)")
+            L.append(f"    {', '.join(map(_identifier, c.outputs))}, = {alias[c.name]}.outputs({head(c)}{feed})")
+    L.append(f"    return ({', '.join(map(_identifier, wires))},)")
     # derivatives
     L += ["", "", "@jit", "def rhs(t, x, mode, mem, p, dx):", unpack]
     body = [f"    {alias[c.name]}.derivatives({head(c)}{inputs(c)}, {sl(c, 'x', 'dx')})" for c in comps if c.states]
@@ -387,3 +400,29 @@ def _generate(system: System) -> str:
             a, b = system.slices[c.name].signals
             L.append(f"    {alias[c.name]}.record({head(c)}{inputs(c)}, out[row, {a}:{b}])")
     return "\n".join(L) + "\n"
+
+
+def _run_in_pieces(session: RunSession, x0: np.ndarray, duration_s: float, out: np.ndarray) -> int:
+    """:meth:`System.run` in pieces of output rows behind a progress bar; the status code."""
+    from tqdm import tqdm
+
+    if not session.start(x0, first_step_s=min(1e-7, duration_s)):
+        out[:] = np.nan
+        return S.STATUS_TOO_MANY_EVENTS
+    session.emit(out, 0)
+    n_out = out.shape[1]
+    piece = max(4096, n_out // 200)
+    bar = None  # started after the first piece, so that compiling the kernel is not counted
+    try:
+        while session.rows < n_out:
+            t = session.time_s
+            status, _ = session.advance(duration_s, out, session.rows, n_out - session.rows, row_budget=piece)
+            if status != S.STATUS_OK:
+                return status
+            if bar is None:
+                bar = tqdm(total=duration_s, unit="s", unit_scale=True, desc="simulated", delay=2.0, leave=False)
+            bar.update(session.time_s - t)
+    finally:
+        if bar is not None:
+            bar.close()
+    return S.STATUS_OK

@@ -3,7 +3,7 @@ Unit (FMI 2.0 through ``pythonfmu``, FMI 3.0 through ``pythonfmu3``), for Simuli
 OpenModelica or any co-simulation master.
 
 The FMU runs the experiment's own compiled system (:func:`~edmsim.simulation.experiments.system_of`)
-in a :class:`~edmsim.simulation.stepping.RunSession`: each ``do_step`` integrates exactly to the
+in a :class:`~edmsim.engine.session.SteppingSession`: each ``do_step`` integrates exactly to the
 communication point with the kernel of :func:`~edmsim.simulate`, switches located inside
 the step. :class:`FmuModel` is that run behind the FMI variables, independent of the FMI
 version; :mod:`edmsim.fmu.slaves` adapts it to ``pythonfmu`` and ``pythonfmu3``, and
@@ -29,11 +29,11 @@ from typing import Any, Literal
 
 from edmsim.components.process.equations import reference_voltage_v
 from edmsim.config.blocks import SystemParams
+from edmsim.engine.session import SteppingSession
 from edmsim.engine.system import System
 from edmsim.errors import ParameterError
 from edmsim.parameters.info import parameter_info
 from edmsim.simulation.experiments import experiment_spec, system_of
-from edmsim.simulation.stepping import RunSession
 
 __all__ = ["CONFIG_FILE", "FmuModel", "FmuWarning", "Variable", "export_fmu", "libpython_problem", "model_identifier"]
 
@@ -222,9 +222,9 @@ class FmuModel:
         self._changed: set[str] = set()
         self._dirty = False
         self._weight_torque_nm = 0.0
-        self._preview_run: tuple[tuple[tuple[str, str], ...], RunSession] | None = None
+        self._preview_run: tuple[tuple[tuple[str, str], ...], SteppingSession] | None = None
         self._signal_column = {name: k for k, name in enumerate(self.system.signal_names)}
-        self.session: RunSession | None = None
+        self.session: SteppingSession | None = None
 
     # --- values -----------------------------------------------------------------------------------
     def set(self, name: str, value: float | int | bool) -> None:
@@ -266,13 +266,13 @@ class FmuModel:
             held[slot] = float(value)
         return held
 
-    def _preview(self) -> RunSession:
+    def _preview(self) -> SteppingSession:
         """Before initialisation: a run at t = 0 of the values set so far, for the outputs' start."""
         key = tuple(sorted((k, repr(v)) for k, v in self.values.items()))
         if self._preview_run is None or self._preview_run[0] != key:
             params = self._params()
             self._use(params)
-            self._preview_run = (key, RunSession(self.system, params, self._held(params)))
+            self._preview_run = (key, SteppingSession(self.system, params, self._held(params)))
         return self._preview_run[1]
 
     def _use(self, params: SystemParams) -> None:
@@ -283,7 +283,7 @@ class FmuModel:
         """Start the run at t = 0 with the parameters and inputs set so far."""
         params = self._params()
         self._use(params)
-        self.session = RunSession(self.system, params, self._held(params))
+        self.session = SteppingSession(self.system, params, self._held(params))
 
     def do_step(self, current_time_s: float, step_size_s: float) -> None:
         """Hold the inputs (and any tuned parameter) and integrate to ``current_time_s + step_size_s``."""

@@ -215,8 +215,8 @@ class EDMGapVectorEnv(VectorEnv):
         params = _scatter(self.env.base, self.env.randomize, self._rngs[k])
         s = self.env.stepper
         s.reset(params)
-        self._p[k], self._work[k] = s.session.p, s.session._work
-        self._mode[k], self._mem[k], self._out[k, :, 0] = s.session._mode, s.session._mem, s.row
+        self._p[k], self._work[k] = s.session.p, s.session.work
+        self._mode[k], self._mem[k], self._out[k, :, 0] = s.session.mode, s.session.mem, s.row
         self._time[k], self._steps[k], self._w0[k] = 0.0, 0, s.row[self.env._w_index]
 
     def _observations(self) -> np.ndarray:

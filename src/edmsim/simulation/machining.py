@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from edmsim.config.blocks import SystemParams
+from edmsim.engine.session import RunSession
 from edmsim.engine.system import System
 from edmsim.errors import ParameterError, PlausibilityWarning, SimulationError
 from edmsim.simulation.experiments import experiment_spec, system_of
@@ -97,47 +98,35 @@ def machine(params: SystemParams, depth_m: float, *, max_duration_s: float = 360
     solver = params.solver.replace(output_interval_s=dt)
     params.with_solver(solver)  # the other experiments' durations must fit the output interval too: say so now
     system = system_of(params, "edm")
-    mod = system.module
-    p = system.pack(params)
-    n_max = mod.output_rows(max_duration_s, dt)
+    session = RunSession(system, system.pack(params), solver)
+    n_max = system.module.output_rows(max_duration_s, dt)
     per_piece = max(1, round(piece_s / dt))
     margin = int(solver.max_step_s / dt) + 2
     w_col = system.signal_index("workpiece_position_m")
     is_pulse = params.process.model == "pulse"
-    work = np.zeros((mod.N_WORK, system.n_states))
-    work[0] = system.initial_state(p)
-    mode, mem = np.zeros(max(system.n_modes, 1), np.int64), np.zeros(max(system.n_memory, 1))
-    g = np.zeros((mod.N_GUARD_ROWS, max(system.n_guards, 1)))
-    every, sig = np.arange(system.n_signals), np.empty((1, system.n_signals))
     first = np.full((system.n_signals, 1), np.nan)  # a row per signal, as the kernel writes them
-    if not mod.start(work[0], mode, mem, p, g[1]):
+    if not session.start():
         raise SimulationError(f"machining failed at the start: {S.STATUS_MESSAGES[S.STATUS_TOO_MANY_EVENTS]}.")
-    mod.emit(0.0, work[0], mode, mem, p, sig, every, first, 0)
-    mod.fresh_solver(work, min(solver.max_step_s, 1e-7))
-    pieces, rows, t, fresh = [first], 1, 0.0, True
+    session.emit(first, 0)
+    pieces = [first]
     totals = np.zeros(S.N_STATS, dtype=np.int64)
-    atol = system.atol(solver)
     reached = False
-    scratch = (work.copy(), mode.copy(), mem.copy(), g.copy())  # compile (or load) advance before the clock starts
-    method = S.METHODS[solver.method]
-    mod.advance(p, 0.0, 0.0, dt, rows, solver.rtol, atol, solver.max_step_s, 1, method, first.copy(), 0, 1, every,
-                sig.copy(), np.zeros(S.N_STATS, dtype=np.int64), *scratch, 0, True)
+    session.warm_up()  # compile (or load) advance before the clock starts
     from tqdm import tqdm
 
     bar = tqdm(total=depth_m * 1e6, unit="µm", desc="depth", disable=not progress, leave=False,
                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} µm [{elapsed}<{remaining}]")
     wall_start = time.perf_counter()
     try:
-        while rows < n_max and not reached:
-            budget = min(per_piece, n_max - rows)
+        while session.rows < n_max and not reached:
+            budget = min(per_piece, n_max - session.rows)
             out = np.full((system.n_signals, budget + margin), np.nan)
-            stats = np.zeros(S.N_STATS, dtype=np.int64)
-            status, written, t = mod.advance(p, t, max_duration_s, dt, rows, solver.rtol, atol, solver.max_step_s,
-                                             int(solver.max_steps), method, out, 0, budget + margin, every, sig,
-                                             stats, work, mode, mem, g, budget, fresh)
+            session.stats[:] = 0  # solver.max_steps bounds each piece
+            status, written = session.advance(max_duration_s, out, 0, budget + margin, row_budget=budget)
             if status != S.STATUS_OK:
-                raise SimulationError(f"machining failed at the solver after {t:.4g} s: {S.STATUS_MESSAGES[status]}.")
-            totals += stats
+                raise SimulationError(f"machining failed at the solver after {session.time_s:.4g} s: "
+                                      f"{S.STATUS_MESSAGES[status]}.")
+            totals += session.stats
             piece = out[:, :written]
             depth = -piece[w_col]
             hit = np.flatnonzero(depth >= depth_m)
@@ -145,7 +134,6 @@ def machine(params: SystemParams, depth_m: float, *, max_duration_s: float = 360
                 piece, reached = piece[:, : hit[0] + 1], True
             bar.update(min(float(depth[-1 if not hit.size else hit[0]]), depth_m) * 1e6 - bar.n)
             pieces.append(piece)
-            rows, fresh = rows + piece.shape[1], False
     finally:
         bar.close()
     wall_s = time.perf_counter() - wall_start
@@ -157,7 +145,7 @@ def machine(params: SystemParams, depth_m: float, *, max_duration_s: float = 360
     stats_doc = dict(zip(S.STATS_NAMES, (int(s) for s in totals), strict=True))
     result = SimulationResult(experiment=experiment_spec("edm"), model="nonlinear", params=run_params, solver=solver,
                               signals=signals, stats=stats_doc)
-    rate = _pulses_drawn(system, mem) / wall_s if is_pulse and wall_s > 0 else math.nan
+    rate = _pulses_drawn(system, session.mem) / wall_s if is_pulse and wall_s > 0 else math.nan
     return MachiningRun(result, depth_m, reached, wall_s, rate)
 
 

@@ -9,7 +9,6 @@ experiment. Between calls the command is held (zero-order hold), as a sampled co
 from __future__ import annotations
 
 import numbers
-from collections.abc import Mapping
 from functools import cache
 
 import numpy as np
@@ -17,12 +16,12 @@ import numpy as np
 from edmsim.components import external_command, gap_sensor, servo_drive
 from edmsim.components.process import average
 from edmsim.config.blocks import SystemParams
+from edmsim.engine.session import SteppingSession
 from edmsim.engine.system import System
-from edmsim.errors import ParameterError, SimulationError
+from edmsim.errors import ParameterError
 from edmsim.simulation.experiments import Model
-from edmsim.solver import status as S
 
-__all__ = ["RunSession", "Stepper", "stepping_system"]
+__all__ = ["Stepper", "stepping_system"]
 
 
 def stepping_system(experiment: str) -> System:
@@ -45,91 +44,6 @@ def _check_params(params: object) -> SystemParams:
     return params
 
 
-class RunSession:
-    """One compiled run of ``system`` that owns its buffers and advances on request: the
-    run session the stepping API and the FMU export advance, exactly as :func:`~edmsim.simulate`
-    integrates (the same kernel, the same event location inside each step).
-
-    ``p`` is the packed parameter vector; a caller may change its slots between calls of
-    :meth:`advance_to` (a held input, a tuned parameter). A call that fails at the solver
-    raises :class:`~edmsim.simulation.result.SimulationError` and leaves the session as it was before it.
-    """
-
-    def __init__(self, system: System, params: SystemParams, held: Mapping[int, float] | None = None) -> None:
-        self.system = system
-        n = system
-        self._work = np.zeros((n.module.N_WORK, n.n_states))
-        self._mode = np.zeros(max(n.n_modes, 1), np.int64)
-        self._mem = np.zeros(max(n.n_memory, 1))
-        self._g = np.zeros((n.module.N_GUARD_ROWS, max(n.n_guards, 1)))
-        self._out = np.zeros((n.n_signals, 1))  # the signals at time_s, a column
-        self._all = np.arange(n.n_signals)
-        self._sig = np.zeros((1, n.n_signals))
-        self._stats = np.zeros(S.N_STATS, np.int64)
-        self._saved = (self._work.copy(), self._mode.copy(), self._mem.copy(), self._g.copy(), self._out.copy())
-        self.reset(params, held)
-
-    def reset(self, params: SystemParams, held: Mapping[int, float] | None = None) -> None:
-        """Back to t = 0 with ``params`` (packed afresh into :attr:`p`, then the slots of
-        ``held`` set, before the start's modes are settled)."""
-        self.params = _check_params(params)
-        self.p = self.system.pack(params)
-        for slot, value in (held or {}).items():
-            self.p[slot] = value
-        self._atol = self.system.atol(params.solver)
-        self.time_s = 0.0
-        self._work[:] = 0.0
-        self._mode[:] = 0
-        self._mem[:] = 0.0
-        self._work[0] = self.system.initial_state(self.p)
-        if not self.system.module.start(self._work[0], self._mode, self._mem, self.p, self._g[1]):
-            raise SimulationError("the initial modes cannot be made consistent with the state.")
-        self.system.module.fresh_solver(self._work, min(params.solver.max_step_s, 1e-7))
-        self.system.module.emit(0.0, self._work[0], self._mode, self._mem, self.p, self._sig, self._all, self._out, 0)
-
-    def retune(self, params: SystemParams) -> None:
-        """Go on with ``params`` from the present state (the modes and memory as they are):
-        :attr:`p` and the tolerances are packed afresh; the caller sets its held inputs again."""
-        self.params = _check_params(params)
-        self.p[:] = self.system.pack(params)
-        self._atol = self.system.atol(params.solver)
-
-    def advance_to(self, t_end_s: float) -> None:
-        """Integrate from :attr:`time_s` to exactly ``t_end_s``, locating every switch inside."""
-        solver = self.params.solver
-        t0 = self.time_s
-        self._stats[:] = 0
-        state = (self._work, self._mode, self._mem, self._g, self._out)
-        for saved, now in zip(self._saved, state, strict=True):
-            np.copyto(saved, now)
-        status = self.system.module.advance(
-            self.p, t0, t_end_s, t_end_s, 1, solver.rtol, self._atol, solver.max_step_s, int(solver.max_steps),
-            S.METHODS[solver.method], self._out, 0, 1, self._all, self._sig,
-            self._stats, self._work, self._mode, self._mem, self._g, -1, True,
-        )[0]
-        if status != S.STATUS_OK:
-            for saved, now in zip(self._saved, state, strict=True):  # back to the start of the period
-                np.copyto(now, saved)
-            raise SimulationError(f"step at t = {t0:.6g} s failed at the solver: {S.STATUS_MESSAGES[int(status)]}; "
-                                  "the run is back at the start of that step.")
-        self.time_s = t_end_s
-
-    @property
-    def row(self) -> np.ndarray:
-        """The signals at :attr:`time_s`, in the order of ``system.signal_names``."""
-        return self._out[:, 0]
-
-    @property
-    def signals(self) -> dict[str, float]:
-        """The signals at :attr:`time_s`, by name."""
-        return dict(zip(self.system.signal_names, (float(v) for v in self._out[:, 0]), strict=True))
-
-    @property
-    def state(self) -> dict[str, float]:
-        """The continuous states, by name."""
-        return dict(zip(self.system.state_names, (float(v) for v in self._work[0]), strict=True))
-
-
 class Stepper:
     """Advance ``params`` on ``experiment`` one ``control_period_s`` at a time.
 
@@ -147,7 +61,7 @@ class Stepper:
     ``params.solver`` (its ``output_interval_s`` is not used). ``model`` holds for every
     :meth:`reset`, new parameters included. A step that fails at the solver raises
     :class:`~edmsim.simulation.result.SimulationError` and leaves the stepper as it was before it.
-    It advances a :class:`RunSession` (``session``).
+    It advances a :class:`~edmsim.engine.session.SteppingSession` (``session``).
     """
 
     def __init__(
@@ -163,7 +77,7 @@ class Stepper:
         self.control_period_s = float(control_period_s)
         self._command = self.system.param_index("external_command.command_v")
         self.model: Model = model
-        self.session = RunSession(self.system, params.model(model))
+        self.session = SteppingSession(self.system, params.model(model))
         self._steps = 0
 
     @property
