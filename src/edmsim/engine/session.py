@@ -174,11 +174,13 @@ class SteppingSession(RunSession):
         state = (self.work, self.mode, self.mem, self.g, self._out)
         for saved, now in zip(self._saved, state, strict=True):
             np.copyto(saved, now)
-        status, _ = self.advance(t_end_s, self._out, 0, 1, output_interval_s=t_end_s, first_row=1, fresh=True)
+        status = self.system.module.advance(  # advance() inlined: this is the hot path of the stepping API
+            self.p, t0, t_end_s, t_end_s, 1, *self._settings, self._out, 0, 1, self.sel, self.sig, self.stats,
+            self.work, self.mode, self.mem, self.g, -1, True,
+        )[0]
         if status != S.STATUS_OK:
             for saved, now in zip(self._saved, state, strict=True):  # back to the start of the period
                 np.copyto(now, saved)
-            self.time_s = t0
             raise SimulationError(f"step at t = {t0:.6g} s failed at the solver: {S.STATUS_MESSAGES[status]}; "
                                   "the run is back at the start of that step.")
         self.time_s = t_end_s
