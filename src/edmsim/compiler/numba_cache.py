@@ -83,6 +83,7 @@ class KernelFunctionCache(_Cache):
 
     @property
     def cache_path(self) -> str | None:
+        """The folder of this function's cached files (None when it cannot be cached)."""
         found = self._get()
         return None if found is None else found.cache_path
 

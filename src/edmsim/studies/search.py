@@ -101,6 +101,8 @@ def is_tunable(path: str, base: SystemParams) -> bool:
 
 
 def parse_bound(path: str, entry: Any, base: SystemParams) -> Bound:
+    """The search bound of spec entry ``parameters.<path>`` (a ``{ low, high [, scale] }`` range),
+    refused in one sentence unless ``path`` is a tunable parameter of ``base``."""
     if not _is_numeric(path):
         raise ParameterError(
             f"parameters.{path} cannot be tuned: name a numeric parameter such as 'controller.kp_v_per_m'."

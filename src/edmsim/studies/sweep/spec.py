@@ -147,6 +147,7 @@ class Normal:
 
 
 Parameter = GridAxis | Uniform | Normal
+"""A swept parameter: a grid axis or a distribution to sample."""
 
 
 SEED_PATH = "pulse.seed"
