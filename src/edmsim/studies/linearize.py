@@ -23,16 +23,21 @@ the EDM loop is the position loop with the sensor filter in its feedback path.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, overload
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 
 from edmsim.components.controllers.pid import PIDParams
 from edmsim.components.nonlinearities import backlash_play, dead_zone
 from edmsim.config.blocks import SystemParams
-from edmsim.errors import ParameterError
+from edmsim.errors import ParameterError, SimulationError
+from edmsim.simulation.experiments import experiment_spec, system_of
 from edmsim.simulation.operating_point import OperatingPoint, checked_params
+
+if TYPE_CHECKING:  # pragma: no cover
+    from edmsim.engine.system import System
 
 __all__ = [
     "BacklashNonlinearity",
@@ -40,10 +45,12 @@ __all__ = [
     "FrictionNonlinearity",
     "LimitCycle",
     "LimitCycleReport",
+    "LinearComposition",
     "LinearEDM",
     "LinearServo",
     "OperatingPoint",
     "linearize",
+    "linearize_composition",
     "predict_limit_cycles",
     "to_nlsys",
 ]
@@ -227,6 +234,236 @@ def _linearize_edm(params: SystemParams) -> LinearEDM:
                              inputs=["recession_speed", "voltage_disturbance"], outlist=["plant.gap"], outputs="gap",
                              name="edm")
     return LinearEDM(plant, sensor, controller, closed, op, params)
+
+
+# --- generic linearisation of a composition ------------------------------------------------------------
+_FD_STEP = float(np.finfo(float).eps) ** (1.0 / 3.0)
+"""Relative central-difference step, ``eps^(1/3)`` (about 6e-6): it balances the truncation
+error ``h^2 f'''/6`` against the rounding error ``eps f / h``, both about ``eps^(2/3)`` (4e-11)
+relative."""
+_FD_LADDER = tuple(range(-8, 9))
+"""Steps ``2^k`` times the scaled one: where a state's scale and its effect differ (a position
+beside a larger one), the best step is found on the ladder, not guessed."""
+
+_NO_JACOBIAN: dict[tuple[str, str], str] = {
+    ("friction", "stuck"): "the motor shaft is held by static friction, so its speed is pinned at 0, where the "
+                           "sliding friction switches sign",
+    ("guideway", "stuck"): "the screw is held by the guideway's static friction, so its speed is pinned at 0, where "
+                           "the sliding friction switches sign",
+    ("stop", "on the workpiece"): "the electrode rests on the workpiece, so its speed is pinned at 0 by the contact",
+    ("backlash", "gap"): "the gear teeth are apart, so the motor does not drive the screw (a model of motion that "
+                         "stays inside the free play, with the loop open)",
+}
+"""Mode values in which a linear model is refused: a state pinned by a constraint (its
+domain is a surface, not an open set) or, for the backlash gap, the transmission cut."""
+
+
+@dataclass(frozen=True)
+class LinearComposition:
+    """A composition linearised at an operating point, in one held mode vector.
+
+    ``model``: the python-control state-space model ``dx = A dx + B du``, ``dy = C dx + D du``
+    of the deviations from the operating point, with named states (every state of the
+    composition but its quadratures, the energy accounts that no derivative reads), inputs
+    (a parameter's ``component.name`` as ``component_name``: python-control keeps the dot
+    for ``subsystem.signal``) and outputs. ``state``, ``inputs``, ``outputs``: the operating point's values.
+    ``drift``: ``f(x0, u0)``, the state derivatives there (zero at an equilibrium; off one,
+    e.g. the EDM loop's steady feed, the linear model is that of the deviations from the
+    trajectory through ``x0``, exact while ``A`` is constant along it). ``modes``: the held
+    mode of every mode variable."""
+
+    model: Any
+    state: dict[str, float]
+    inputs: dict[str, float]
+    outputs: dict[str, float]
+    drift: dict[str, float]
+    modes: dict[str, str]
+
+
+def _mode_vector(system: System, mode: np.ndarray, modes: Mapping[str, str]) -> None:
+    """Set the mode variables named in ``modes`` (name -> value name), or refuse in one sentence."""
+    declared = {m.name: m for c in system.components for m in c.modes}
+    for name, value in modes.items():
+        if name not in declared:
+            raise ParameterError(f"modes = {name!r} is not a mode of this composition: choose from "
+                                 f"{', '.join(declared)}.")
+        if value not in declared[name].values:
+            raise ParameterError(f"modes[{name!r}] = {value!r} is not allowed: choose from "
+                                 f"{', '.join(map(repr, declared[name].values))}.")
+        mode[system.mode_index(name)] = declared[name].values.index(value)
+
+
+def linearize_composition(
+    params: SystemParams,
+    experiment: str = "servo",
+    *,
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+    state: Mapping[str, float] | None = None,
+    modes: Mapping[str, str] | None = None,
+    time_s: float = 0.0,
+) -> LinearComposition:
+    """The Jacobians of the composed system of ``params`` in ``experiment`` (any controller
+    kind, plant law and process model) at an operating point, as python-control models.
+
+    The Jacobians are central differences of the same compiled ``rhs`` and ``record`` that the
+    simulation integrates, with the step ``eps^(1/3) max(|v|, scale)`` per variable (``scale``:
+    a state's declared tolerance scale, 1 for a parameter), so the error is about ``eps^(2/3)``
+    relative. (The complex step would be exact to rounding, but the compiled kernel is
+    specialised to float64 arrays and numba's ``math`` functions take no complex argument.)
+
+    Parameters
+    ----------
+    params, experiment
+        The composition, as :func:`~edmsim.simulation.experiments.simulate` builds it
+        (``params.linear()`` for the linear servo).
+    inputs
+        Each either a parameter slot ``"component.name"`` of the composition (the reference
+        ``position_reference.servo_target_position_m``, ``gap_sensor.reference_voltage_v``,
+        a gain ...), or a state name: an additive rate on that state's derivative (a
+        disturbance, e.g. ``workpiece_position_m``: the surface's speed).
+    outputs
+        Recorded signals (``electrode_position_m``, ``gap_m``, ``voltage_cmd_v`` ...).
+    state
+        State values (by name) of the operating point; the rest as the experiment starts.
+    modes
+        Mode values (by name, e.g. ``{"friction": "sliding +"}``) held during the
+        linearisation; the rest as the experiment's start settles them at ``state``.
+    time_s
+        The time of the operating point (for time-varying sources).
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name; a sampled controller (its held output is discrete state); a
+        mode in which the Jacobian does not exist or the loop is cut (:data:`_NO_JACOBIAN`:
+        a stuck shaft, the electrode on the workpiece, the backlash gap); an operating point
+        on or outside a guard of its modes, within the difference stencil (a switch of the
+        right-hand side, where only one-sided derivatives exist).
+    """
+    ct = _import_control()
+    experiment_spec(experiment)
+    system = system_of(checked_params(params), experiment)
+    mod = system.module
+    p = system.pack(params)
+    x = system.initial_state(p)
+    for name, value in (state or {}).items():
+        if name not in system.state_names:
+            raise ParameterError(f"state = {name!r} is not a state of this composition: choose from "
+                                 f"{', '.join(system.state_names)}.")
+        x[system.state_index(name)] = float(value)
+    mode = np.zeros(max(system.n_modes, 1), np.int64)
+    mem = np.zeros(max(system.n_memory, 1))
+    g = np.zeros(max(system.n_guards, 1))
+    mod.start(x, mode, mem, p, g)
+    if mod.next_event_s(mem) < math.inf:
+        raise ParameterError(f"controller.kind = {params.controller.kind!r} is sampled (sample_period_s > 0), which "
+                             "is not allowed: its held output has no continuous-time Jacobian; set it to 0.")
+    _mode_vector(system, mode, modes or {})
+    held = {m.name: m.values[mode[k]] for k, m in enumerate(m for c in system.components for m in c.modes)}
+    for name, value in held.items():
+        if (name, value) in _NO_JACOBIAN:
+            raise ParameterError(f"modes[{name!r}] = {value!r} is not allowed for linearisation: "
+                                 f"{_NO_JACOBIAN[name, value]}.")
+
+    quadrature = [s.quadrature for c in system.components for s in c.states]
+    kept = np.array([k for k, q in enumerate(quadrature) if not q], dtype=np.int64)
+    param_inputs, rate_inputs = [], []
+    for k, name in enumerate(inputs):
+        if name in system.param_names:
+            param_inputs.append((k, system.param_index(name)))
+        elif name in system.state_names and not quadrature[system.state_index(name)]:
+            rate_inputs.append((k, int(np.searchsorted(kept, system.state_index(name)))))
+        else:
+            states = ", ".join(system.state_names[i] for i in kept)
+            raise ParameterError(f"inputs = {name!r} is neither a parameter nor a state of this composition: choose "
+                                 f"from {', '.join(system.param_names)} or {states}.")
+    unknown = [name for name in outputs if name not in system.signal_names[1:]]
+    if unknown:
+        raise ParameterError(f"outputs = {unknown[0]!r} is not a signal of this composition: choose from "
+                             f"{', '.join(system.signal_names[1:])}.")
+    columns = np.array([system.signal_index(name) for name in outputs], dtype=np.int64)
+    guard_names = [gd.name for gd in system.guard_list]
+
+    def evaluate(xe: np.ndarray, pe: np.ndarray) -> np.ndarray | None:
+        """``f`` and the outputs at ``(xe, pe)`` in the held modes, or None if the point is
+        not strictly inside them (a guard <= 0)."""
+        m, c = mode.copy(), mem.copy()
+        mod.guards(time_s, xe, m, c, pe, g)
+        if not (g[: system.n_guards] > 0.0).all():
+            return None
+        dx = np.zeros(system.n_states)
+        mod.rhs(time_s, xe, m, c, pe, dx)
+        row = np.zeros((1, system.n_signals))
+        mod.record(time_s, xe, m, c, pe, row, 0)
+        return np.concatenate([dx[kept], row[0, columns]])
+
+    def refuse_on_guard(xe: np.ndarray, pe: np.ndarray) -> None:
+        m, c = mode.copy(), mem.copy()
+        mod.guards(time_s, xe, m, c, pe, g)
+        k = int(np.argmin(g[: system.n_guards]))
+        raise ParameterError(
+            f"the operating point is not inside its modes ({', '.join(f'{n} {v!r}' for n, v in held.items())}): "
+            f"guard {guard_names[k]!r} ({system.guard_list[k].description}) is {g[k]:.3g} within the difference "
+            "stencil, where the right-hand side switches and has no Jacobian; move the point into a mode."
+        )
+
+    def derivative(i: int, of_params: bool) -> np.ndarray:
+        """``d(f, y)/dv`` of state or parameter ``v`` (slot ``i``): central differences on the
+        step ladder :data:`_FD_LADDER` about the scaled step, Richardson-extrapolated pairs,
+        the pair that agrees best with its neighbour."""
+        point = p if of_params else x
+        base = _FD_STEP * max(abs(point[i]), 1.0 if of_params else system.state_scales[i])
+        quotients: list[np.ndarray | None] = []
+        for k in _FD_LADDER:
+            h = base * 2.0**k
+            up, down = point.copy(), point.copy()
+            up[i] += h
+            down[i] -= h
+            fu, fd = (evaluate(x, up), evaluate(x, down)) if of_params else (evaluate(up, p), evaluate(down, p))
+            if fu is None or fd is None:
+                if k == 0:
+                    refuse_on_guard(up if fu is None else down, p) if not of_params else refuse_on_guard(x, up)
+                quotients.append(None)
+            else:
+                quotients.append((fu - fd) / (2 * h))
+        extrapolated = [None if q is None or q2 is None else (4 * q - q2) / 3
+                        for q, q2 in zip(quotients, quotients[1:], strict=False)]
+        best, best_error = None, math.inf
+        for r, r2 in zip(extrapolated, extrapolated[1:], strict=False):
+            if r is not None and r2 is not None:
+                error = float(np.max(np.abs(r - r2)) / max(float(np.max(np.abs(r))), 1e-300))
+                if error < best_error:
+                    best, best_error = r, error
+        assert best is not None  # the steps below and above the scaled one are inside the modes
+        return best
+
+    at = evaluate(x, p)
+    if at is None:
+        refuse_on_guard(x, p)
+    assert at is not None
+    n, ni, no = kept.size, len(inputs), len(outputs)
+    f0, y0 = at[:n], at[n:]
+    a, b, cc, d = np.zeros((n, n)), np.zeros((n, ni)), np.zeros((no, n)), np.zeros((no, ni))
+    for j, i in enumerate(kept):
+        column = derivative(int(i), of_params=False)
+        a[:, j], cc[:, j] = column[:n], column[n:]
+    for k, i in param_inputs:
+        column = derivative(i, of_params=True)
+        b[:, k], d[:, k] = column[:n], column[n:]
+    for k, j in rate_inputs:
+        b[j, k] = 1.0
+    if not all(np.isfinite(v).all() for v in (a, b, cc, d, f0, y0)):
+        raise SimulationError(f"the Jacobians of {experiment!r} at this operating point are not finite.")
+    names = [system.state_names[i] for i in kept]
+    labels = [name.replace(".", "_") for name in inputs]  # python-control keeps "." for subsystem.signal
+    model = ct.ss(a, b, cc, d, states=names, inputs=labels, outputs=list(outputs), name=experiment)
+    u0 = {name: float(p[system.param_index(name)]) if name in system.param_names else 0.0 for name in inputs}
+    return LinearComposition(
+        model=model, state=dict(zip(names, (float(v) for v in x[kept]), strict=True)), inputs=u0,
+        outputs=dict(zip(outputs, (float(v) for v in y0), strict=True)),
+        drift=dict(zip(names, (float(v) for v in f0), strict=True)), modes=held,
+    )
 
 
 def to_nlsys(params: SystemParams, *, smoothing_rad_s: float = 1e-2) -> Any:
