@@ -20,6 +20,13 @@ from edmsim.studies.linearize import LinearComposition, linearize, linearize_com
 TARGET = "position_reference.servo_target_position_m"
 
 
+def _servo(params: SystemParams, state: dict[str, float] | None = None,
+           modes: dict[str, str] | None = None) -> LinearComposition:
+    """The servo loop from its reference to the electrode position."""
+    return linearize_composition(params, "servo", inputs=[TARGET], outputs=["electrode_position_m"], state=state,
+                                 modes=modes)
+
+
 def _frequency_response(model: object, omega: np.ndarray) -> np.ndarray:
     return np.asarray(ct.frequency_response(model, omega).complex).ravel()
 
@@ -40,7 +47,8 @@ def _nonzero_poles(model: object) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _servo_drive_angle(params: SystemParams, position_m: float) -> dict[str, float]:
-    """The screw and motor angles that put a rigid drive's electrode at ``position_m``."""
+    """The screw and motor angles that put a rigid drive's electrode at ``position_m`` (the
+    gap, over the fresh workpiece at 0)."""
     d = params.drivetrain
     screw = (params.experiment.initial_electrode_position_m - position_m) / (d.lead_m / (2 * math.pi))
     return {"screw_angle_rad": screw, "motor_angle_rad": d.gear_ratio * screw}
@@ -50,7 +58,7 @@ def test_the_generic_servo_model_equals_the_hand_derived_linear_servo(preset: Sy
     """Reference to position: the frequency responses agree to 1e-6 at 300 frequencies, the
     poles agree, and the two states the hand model folds away (a rigid drive's motor angle,
     which nothing reads, and its screw speed) add two poles at exactly zero."""
-    generic = linearize_composition(preset.linear(), "servo", inputs=[TARGET], outputs=["electrode_position_m"])
+    generic = _servo(preset.linear())
     hand = linearize(preset).closed_loop
     omega = _band(hand)
     g, h = _frequency_response(generic.model, omega), _frequency_response(hand, omega)
@@ -125,11 +133,10 @@ def test_a_sliding_mode_servo_inside_its_boundary_layer_follows_its_generic_line
                                           "experiment.initial_electrode_position_m": 30e-6,
                                           "experiment.servo_duration_s": 0.05})
     target = params.experiment.servo_target_position_m
-    kw = {"inputs": [TARGET], "outputs": ["electrode_position_m"]}
-    at_target = linearize_composition(params, "servo", state=_servo_drive_angle(params, target), **kw)
+    at_target = _servo(params, _servo_drive_angle(params, target))
     assert max(abs(v) for v in at_target.drift.values()) == 0.0  # the target is an equilibrium
     assert at_target.modes["boundary_layer"] == "inside"
-    start = linearize_composition(params, "servo", **kw)
+    start = _servo(params)
     run = edmsim.simulate(params, "servo", "linear")
     phi = params.controller.boundary_layer_m_per_s  # type: ignore[attr-defined]
     assert np.max(np.abs(run["sliding_surface_m_s"])) < phi  # the run never leaves the layer
@@ -142,45 +149,45 @@ def test_the_linear_edm_gap_error_is_of_second_order_in_the_step(preset: SystemP
     """The EDM loop with the sliding-mode controller on a workpiece that does not erode
     (removal constant 0, so the reference gap is an equilibrium): the only nonlinearity is the
     gap voltage of eqs. (6)-(7). From the reference gap plus 0.4 um and 0.2 um, the linear
-    model's gap misses the nonlinear run by an error that is second order in the step: a
-    quarter when the step halves (within 10 %), and a small part of the step."""
+    model about the reference gap misses the nonlinear run by an error of second order in the
+    step: a quarter when the step halves (within 5 %), and a few per cent of the step."""
     base = preset.linear().with_values({"controller.kind": "sliding_mode", "process.removal_constant": 0.0,
-                                        "experiment.servo_target_position_m": 1e-6, "experiment.edm_duration_s": 0.05,
+                                        "experiment.servo_target_position_m": 1e-6, "experiment.edm_duration_s": 0.2,
                                         "solver.rtol": 1e-11, "solver.atol": 1e-13})
     gap = reference_gap_m(base)
-    kw = {"inputs": ["gap_sensor.reference_voltage_v"], "outputs": ["gap_m"]}
-    lin = linearize_composition(base.with_values({"experiment.initial_electrode_position_m": gap}), "edm", **kw)
-    assert max(abs(v) for v in lin.drift.values()) < 1e-9  # at rest on the reference gap (Vg = Vref to rounding)
     errors = []
     for step in (0.4e-6, 0.2e-6):
         params = base.with_values({"experiment.initial_electrode_position_m": gap + step})
-        start = linearize_composition(params, "edm", **kw)
+        lin = linearize_composition(params, "edm", inputs=["gap_sensor.reference_voltage_v"], outputs=["gap_m"],
+                                    state=_servo_drive_angle(params, gap))
+        assert lin.outputs["gap_m"] == pytest.approx(gap, rel=1e-12)
+        assert max(abs(v) for v in lin.drift.values()) < 1e-9  # at rest on the reference gap (Vg = Vref to rounding)
+        start = linearize_composition(params, "edm", inputs=["gap_sensor.reference_voltage_v"], outputs=["gap_m"])
         run = edmsim.simulate(params, "edm", "linear")
-        predicted = lin.outputs["gap_m"] + _deviation_response(lin, start, run.time_s)
+        predicted = gap + _deviation_response(lin, start, run.time_s)
         assert abs(run["gap_m"][-1] - gap) < 0.01 * step  # the run settles back on the reference gap
         errors.append(float(np.max(np.abs(predicted - run["gap_m"]))))
-    assert errors[0] / errors[1] == pytest.approx(4.0, rel=0.1)
+    assert errors[0] / errors[1] == pytest.approx(4.0, rel=0.05)
     assert errors[0] < 0.05 * 0.4e-6
 
 
 def test_linearize_composition_refuses_points_without_a_jacobian(preset: SystemParams) -> None:
-    kw = {"inputs": [TARGET], "outputs": ["electrode_position_m"]}
     with pytest.raises(ParameterError, match=r"modes\['friction'\] = 'stuck' is not allowed for linearisation"):
-        linearize_composition(preset, "servo", **kw)  # the nonlinear servo starts at rest, stuck
+        _servo(preset)  # the nonlinear servo starts at rest, stuck
     rigid = preset.with_values({"backlash.enabled": False})
     with pytest.raises(ParameterError, match="guard 'friction'"):  # sliding at zero speed: on the slip guard
-        linearize_composition(rigid, "servo", modes={"friction": "sliding +"}, **kw)
+        _servo(rigid, modes={"friction": "sliding +"})
     no_friction = preset.with_values({"friction.enabled": False})
     with pytest.raises(ParameterError, match=r"modes\['backlash'\] = 'gap' is not allowed"):
-        linearize_composition(no_friction, "servo", **kw)  # the gear starts in the middle of its play
+        _servo(no_friction)  # the gear starts in the middle of its play
     sampled = preset.linear().with_values({"controller.sample_period_s": 1e-4})
     with pytest.raises(ParameterError, match="is sampled"):
-        linearize_composition(sampled, "servo", **kw)
+        _servo(sampled)
     with pytest.raises(ParameterError, match="'gap_m' is not a signal"):
         linearize_composition(preset.linear(), "servo", inputs=[TARGET], outputs=["gap_m"])
-    with pytest.raises(ParameterError, match="'pid.kp' is neither a parameter nor a state"):
+    with pytest.raises(ParameterError, match=r"'pid\.kp' is neither a parameter nor a state"):
         linearize_composition(preset.linear(), "servo", inputs=["pid.kp"], outputs=["electrode_position_m"])
-    with pytest.raises(ParameterError, match="'friction' = 'sticky' is not allowed"):
-        linearize_composition(preset.linear(), "servo", modes={"friction": "sticky"}, **kw)
+    with pytest.raises(ParameterError, match=r"modes\['friction'\] = 'sticky' is not allowed"):
+        _servo(preset.linear(), modes={"friction": "sticky"})
     with pytest.raises(ParameterError, match="'angle' is not a state"):
-        linearize_composition(preset.linear(), "servo", state={"angle": 1.0}, **kw)
+        _servo(preset.linear(), state={"angle": 1.0})

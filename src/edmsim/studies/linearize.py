@@ -22,6 +22,7 @@ the EDM loop is the position loop with the sensor filter in its feedback path.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -242,8 +243,8 @@ _FD_STEP = float(np.finfo(float).eps) ** (1.0 / 3.0)
 error ``h^2 f'''/6`` against the rounding error ``eps f / h``, both about ``eps^(2/3)`` (4e-11)
 relative."""
 _FD_LADDER = tuple(range(-8, 9))
-"""Steps ``2^k`` times the scaled one: where a state's scale and its effect differ (a position
-beside a larger one), the best step is found on the ladder, not guessed."""
+"""Steps ``2^k`` times the scaled one, smallest first: where a state's scale and its effect
+differ (a position added to a larger one), the best step is found on the ladder, not guessed."""
 
 _NO_JACOBIAN: dict[tuple[str, str], str] = {
     ("friction", "stuck"): "the motor shaft is held by static friction, so its speed is pinned at 0, where the "
@@ -307,10 +308,15 @@ def linearize_composition(
     kind, plant law and process model) at an operating point, as python-control models.
 
     The Jacobians are central differences of the same compiled ``rhs`` and ``record`` that the
-    simulation integrates, with the step ``eps^(1/3) max(|v|, scale)`` per variable (``scale``:
-    a state's declared tolerance scale, 1 for a parameter), so the error is about ``eps^(2/3)``
-    relative. (The complex step would be exact to rounding, but the compiled kernel is
-    specialised to float64 arrays and numba's ``math`` functions take no complex argument.)
+    simulation integrates. The step is scaled per variable, ``eps^(1/3) max(|v|, scale)``
+    (``scale``: a state's declared tolerance scale; a parameter's ``|v|``, or 1 if it is 0),
+    and the derivative is taken on a ladder of 17 steps ``2^-8 .. 2^8`` times that one:
+    central differences, Richardson-extrapolated in pairs (error O(h^4)), the estimate that
+    agrees best with the next. One step cannot serve a position that is added to a larger one
+    (the workpiece's in the gap ``z + ell - w``): its rounding error would break the loop's
+    translation invariance and leave a spurious slow pole. (The complex step would be exact
+    to rounding, but the compiled kernel is specialised to float64 arrays and numba's
+    ``math`` functions take no complex argument.)
 
     Parameters
     ----------
@@ -325,7 +331,8 @@ def linearize_composition(
     outputs
         Recorded signals (``electrode_position_m``, ``gap_m``, ``voltage_cmd_v`` ...).
     state
-        State values (by name) of the operating point; the rest as the experiment starts.
+        State values (by name) of the operating point; the rest as the experiment's start
+        sets them from these (0, or a filter settled on its input).
     modes
         Mode values (by name, e.g. ``{"friction": "sliding +"}``) held during the
         linearisation; the rest as the experiment's start settles them at ``state``.
@@ -346,14 +353,19 @@ def linearize_composition(
     system = system_of(checked_params(params), experiment)
     mod = system.module
     p = system.pack(params)
-    x = system.initial_state(p)
-    for name, value in (state or {}).items():
+    given = dict(state or {})
+    for name in given:
         if name not in system.state_names:
             raise ParameterError(f"state = {name!r} is not a state of this composition: choose from "
                                  f"{', '.join(system.state_names)}.")
-        x[system.state_index(name)] = float(value)
+    slots_given = np.array([system.state_index(name) for name in given], dtype=np.int64)
+    values = np.array([float(v) for v in given.values()])
+    x = np.zeros(system.n_states)
+    x[slots_given] = values
     mode = np.zeros(max(system.n_modes, 1), np.int64)
     mem = np.zeros(max(system.n_memory, 1))
+    mod.initial_state(x, mode, mem, p)  # the components' start from the given states (a filter on its input)
+    x[slots_given] = values
     g = np.zeros(max(system.n_guards, 1))
     mod.start(x, mode, mem, p, g)
     if mod.next_event_s(mem) < math.inf:
@@ -410,32 +422,30 @@ def linearize_composition(
 
     def derivative(i: int, of_params: bool) -> np.ndarray:
         """``d(f, y)/dv`` of state or parameter ``v`` (slot ``i``): central differences on the
-        step ladder :data:`_FD_LADDER` about the scaled step, Richardson-extrapolated pairs,
-        the pair that agrees best with its neighbour."""
+        step ladder :data:`_FD_LADDER`, Richardson-extrapolated pairs, the pair that agrees
+        best with its neighbour. Steps whose stencil leaves the modes are left out; if fewer
+        than three are left, the point is on a guard."""
         point = p if of_params else x
-        base = _FD_STEP * max(abs(point[i]), 1.0 if of_params else system.state_scales[i])
-        quotients: list[np.ndarray | None] = []
+        scale = (abs(point[i]) or 1.0) if of_params else max(abs(point[i]), system.state_scales[i])
+        quotients: list[np.ndarray] = []
         for k in _FD_LADDER:
-            h = base * 2.0**k
+            h = _FD_STEP * scale * 2.0**k
             up, down = point.copy(), point.copy()
             up[i] += h
             down[i] -= h
-            fu, fd = (evaluate(x, up), evaluate(x, down)) if of_params else (evaluate(up, p), evaluate(down, p))
+            stencil = ((x, up), (x, down)) if of_params else ((up, p), (down, p))
+            fu, fd = evaluate(*stencil[0]), evaluate(*stencil[1])
             if fu is None or fd is None:
-                if k == 0:
-                    refuse_on_guard(up if fu is None else down, p) if not of_params else refuse_on_guard(x, up)
-                quotients.append(None)
-            else:
-                quotients.append((fu - fd) / (2 * h))
-        extrapolated = [None if q is None or q2 is None else (4 * q - q2) / 3
-                        for q, q2 in zip(quotients, quotients[1:], strict=False)]
-        best, best_error = None, math.inf
-        for r, r2 in zip(extrapolated, extrapolated[1:], strict=False):
-            if r is not None and r2 is not None:
-                error = float(np.max(np.abs(r - r2)) / max(float(np.max(np.abs(r))), 1e-300))
-                if error < best_error:
-                    best, best_error = r, error
-        assert best is not None  # the steps below and above the scaled one are inside the modes
+                if sum(q is not None for q in quotients) < 3:
+                    refuse_on_guard(*stencil[0 if fu is None else 1])
+                break
+            quotients.append((fu - fd) / (2 * h))
+        extrapolated = [(4 * q - q2) / 3 for q, q2 in itertools.pairwise(quotients)]
+        best, best_error = extrapolated[0], math.inf
+        for r, r2 in itertools.pairwise(extrapolated):
+            error = float(np.max(np.abs(r - r2)) / max(float(np.max(np.abs(r))), 1e-300))
+            if error < best_error:
+                best, best_error = r, error
         return best
 
     at = evaluate(x, p)
