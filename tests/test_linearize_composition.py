@@ -32,11 +32,15 @@ def _frequency_response(model: object, omega: np.ndarray) -> np.ndarray:
 
 
 def _band(*models: object) -> np.ndarray:
-    """300 frequencies from a hundredth of the slowest to ten times the fastest nonzero pole
-    (beyond, |G| has rolled off by 1e7 or more and the evaluation itself loses the digits)."""
+    """300 frequencies over the loop's band, from its slowest to ten times its fastest pole.
+    Beyond the top, |G| has rolled off by 1e7 or more. Below the bottom, a channel that
+    vanishes at DC (integral action rejects a steady recession) is a small difference: there
+    the generic EDM model's relative error grows as 1/omega^2 (1e-6 at a tenth of the slowest
+    pole, 1e-4 at a hundredth), because a 1e-12 mismatch between the columns of the two
+    positions (screw angle and workpiece) leaves the loop's translation mode uncancelled."""
     poles = np.abs(np.concatenate([ct.poles(m) for m in models]))
     poles = poles[poles > 1e-6 * poles.max()]
-    return np.geomspace(1e-2 * poles.min(), 10 * poles.max(), 300)
+    return np.geomspace(poles.min(), 10 * poles.max(), 300)
 
 
 def _nonzero_poles(model: object) -> tuple[np.ndarray, np.ndarray]:

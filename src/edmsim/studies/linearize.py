@@ -22,7 +22,6 @@ the EDM loop is the position loop with the sensor filter in its feedback path.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -242,7 +241,7 @@ _FD_STEP = float(np.finfo(float).eps) ** (1.0 / 3.0)
 """Relative central-difference step, ``eps^(1/3)`` (about 6e-6): it balances the truncation
 error ``h^2 f'''/6`` against the rounding error ``eps f / h``, both about ``eps^(2/3)`` (4e-11)
 relative."""
-_FD_LADDER = tuple(range(-8, 9))
+_FD_LADDER = tuple(range(-8, 13))
 """Steps ``2^k`` times the scaled one, smallest first: where a state's scale and its effect
 differ (a position added to a larger one), the best step is found on the ladder, not guessed."""
 
@@ -310,9 +309,9 @@ def linearize_composition(
     The Jacobians are central differences of the same compiled ``rhs`` and ``record`` that the
     simulation integrates. The step is scaled per variable, ``eps^(1/3) max(|v|, scale)``
     (``scale``: a state's declared tolerance scale; a parameter's ``|v|``, or 1 if it is 0),
-    and the derivative is taken on a ladder of 17 steps ``2^-8 .. 2^8`` times that one:
-    central differences, Richardson-extrapolated in pairs (error O(h^4)), the estimate that
-    agrees best with the next. One step cannot serve a position that is added to a larger one
+    and the derivative is taken on a ladder of steps ``2^-8 .. 2^12`` times that one:
+    central differences, Richardson-extrapolated in pairs (error O(h^4)), for each entry the
+    estimate nearest both its neighbours on the ladder. One step cannot serve a position that is added to a larger one
     (the workpiece's in the gap ``z + ell - w``): its rounding error would break the loop's
     translation invariance and leave a spurious slow pole. (The complex step would be exact
     to rounding, but the compiled kernel is specialised to float64 arrays and numba's
@@ -422,9 +421,9 @@ def linearize_composition(
 
     def derivative(i: int, of_params: bool) -> np.ndarray:
         """``d(f, y)/dv`` of state or parameter ``v`` (slot ``i``): central differences on the
-        step ladder :data:`_FD_LADDER`, Richardson-extrapolated pairs, the pair that agrees
-        best with its neighbour. Steps whose stencil leaves the modes are left out; if fewer
-        than three are left, the point is on a guard."""
+        step ladder :data:`_FD_LADDER`, Richardson-extrapolated in pairs; for each entry the
+        estimate nearest both its neighbours. Steps whose stencil leaves the modes are left
+        out; if fewer than four are left, the point is on a guard."""
         point = p if of_params else x
         scale = (abs(point[i]) or 1.0) if of_params else max(abs(point[i]), system.state_scales[i])
         quotients: list[np.ndarray] = []
@@ -436,17 +435,16 @@ def linearize_composition(
             stencil = ((x, up), (x, down)) if of_params else ((up, p), (down, p))
             fu, fd = evaluate(*stencil[0]), evaluate(*stencil[1])
             if fu is None or fd is None:
-                if sum(q is not None for q in quotients) < 3:
+                if len(quotients) < 4:
                     refuse_on_guard(*stencil[0 if fu is None else 1])
                 break
             quotients.append((fu - fd) / (2 * h))
-        extrapolated = [(4 * q - q2) / 3 for q, q2 in itertools.pairwise(quotients)]
-        best, best_error = extrapolated[0], math.inf
-        for r, r2 in itertools.pairwise(extrapolated):
-            error = float(np.max(np.abs(r - r2)) / max(float(np.max(np.abs(r))), 1e-300))
-            if error < best_error:
-                best, best_error = r, error
-        return best
+        q = np.array(quotients)
+        extrapolated = (4 * q[:-1] - q[1:]) / 3
+        middle = extrapolated[1:-1]
+        spread = np.maximum(np.abs(middle - extrapolated[:-2]), np.abs(middle - extrapolated[2:]))
+        best = 1 + np.argmin(spread, axis=0)
+        return extrapolated[best, np.arange(q.shape[1])]
 
     at = evaluate(x, p)
     if at is None:
