@@ -185,7 +185,7 @@ def test_linearize_composition_refuses_points_without_a_jacobian(preset: SystemP
     with pytest.raises(ParameterError, match=r"modes\['backlash'\] = 'gap' is not allowed"):
         _servo(no_friction)  # the gear starts in the middle of its play
     sampled = preset.linear().with_values({"controller.sample_period_s": 1e-4})
-    with pytest.raises(ParameterError, match="is sampled"):
+    with pytest.raises(ParameterError, match="time events"):
         _servo(sampled)
     with pytest.raises(ParameterError, match="'gap_m' is not a signal"):
         linearize_composition(preset.linear(), "servo", inputs=[TARGET], outputs=["gap_m"])

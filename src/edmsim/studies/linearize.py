@@ -18,6 +18,10 @@ through eq. (6),
 (``k`` = 6.57, the exponent of eq. 6), through its averaging filter; the error is
 ``e = Kc (V_m - V_ref)``, which is ``d`` itself when ``Kc = 1/S`` (the preset's choice), so
 the EDM loop is the position loop with the sensor filter in its feedback path.
+
+Both are derived by hand, for the PID; :func:`linearize_composition` takes the Jacobians of
+any composition (any controller kind, plant law and process model) from its compiled
+right-hand side, and the hand-derived models are its test oracle.
 """
 
 from __future__ import annotations
@@ -238,9 +242,9 @@ def _linearize_edm(params: SystemParams) -> LinearEDM:
 
 # --- generic linearisation of a composition ------------------------------------------------------------
 _FD_STEP = float(np.finfo(float).eps) ** (1.0 / 3.0)
-"""Relative central-difference step, ``eps^(1/3)`` (about 6e-6): it balances the truncation
-error ``h^2 f'''/6`` against the rounding error ``eps f / h``, both about ``eps^(2/3)`` (4e-11)
-relative."""
+"""The centre of the step ladder, relative: ``eps^(1/3)`` (about 6e-6), at which a plain
+central difference balances its truncation error ``h^2 f'''/6`` against its rounding error
+``eps f / h``."""
 _FD_LADDER = tuple(range(-8, 13))
 """Steps ``2^k`` times the scaled one, smallest first: where a state's scale and its effect
 differ (a position added to a larger one), the best step is found on the ladder, not guessed."""
@@ -266,8 +270,8 @@ class LinearComposition:
     of the deviations from the operating point, with named states (every state of the
     composition but its quadratures, the energy accounts that no derivative reads), inputs
     (a parameter's ``component.name`` as ``component_name``: python-control keeps the dot
-    for ``subsystem.signal``) and outputs. ``state``, ``inputs``, ``outputs``: the operating point's values.
-    ``drift``: ``f(x0, u0)``, the state derivatives there (zero at an equilibrium; off one,
+    for ``subsystem.signal``) and outputs. ``state``, ``inputs``, ``outputs``: the operating
+    point's values. ``drift``: ``f(x0, u0)``, the state derivatives there (zero at an equilibrium; off one,
     e.g. the EDM loop's steady feed, the linear model is that of the deviations from the
     trajectory through ``x0``, exact while ``A`` is constant along it). ``modes``: the held
     mode of every mode variable."""
@@ -311,9 +315,9 @@ def linearize_composition(
     (``scale``: a state's declared tolerance scale; a parameter's ``|v|``, or 1 if it is 0),
     and the derivative is taken on a ladder of steps ``2^-8 .. 2^12`` times that one:
     central differences, Richardson-extrapolated in pairs (error O(h^4)), for each entry the
-    estimate nearest both its neighbours on the ladder. One step cannot serve a position that is added to a larger one
-    (the workpiece's in the gap ``z + ell - w``): its rounding error would break the loop's
-    translation invariance and leave a spurious slow pole. (The complex step would be exact
+    estimate nearest both its neighbours on the ladder. One step cannot serve a position
+    that is added to a larger one (the workpiece's in the gap ``z + ell - w``): its rounding
+    error would break the loop's translation invariance and leave a spurious slow pole. (The complex step would be exact
     to rounding, but the compiled kernel is specialised to float64 arrays and numba's
     ``math`` functions take no complex argument.)
 
@@ -341,9 +345,10 @@ def linearize_composition(
     Raises
     ------
     ParameterError
-        For an unknown name; a sampled controller (its held output is discrete state); a
-        mode in which the Jacobian does not exist or the loop is cut (:data:`_NO_JACOBIAN`:
-        a stuck shaft, the electrode on the workpiece, the backlash gap); an operating point
+        For an unknown name; time events (a sampled controller, the pulse process, servo
+        motions); a mode in which the Jacobian does not exist or the loop is cut
+        (:data:`_NO_JACOBIAN`: a stuck shaft, the electrode on the workpiece, the backlash
+        gap); an operating point
         on or outside a guard of its modes, within the difference stencil (a switch of the
         right-hand side, where only one-sided derivatives exist).
     """
@@ -366,10 +371,13 @@ def linearize_composition(
     mod.initial_state(x, mode, mem, p)  # the components' start from the given states (a filter on its input)
     x[slots_given] = values
     g = np.zeros(max(system.n_guards, 1))
-    mod.start(x, mode, mem, p, g)
+    if not mod.start(x, mode, mem, p, g):
+        raise ParameterError(f"state = {given!r} is not allowed: the modes do not settle at it (too many switches).")
     if mod.next_event_s(mem) < math.inf:
-        raise ParameterError(f"controller.kind = {params.controller.kind!r} is sampled (sample_period_s > 0), which "
-                             "is not allowed: its held output has no continuous-time Jacobian; set it to 0.")
+        timed = ", ".join(c.name for c in system.components if c.time_event)
+        raise ParameterError(f"the composition's time events ({timed}) are not allowed: what they hold between events "
+                             "is discrete state, with no continuous-time Jacobian; use a continuous controller "
+                             "(sample_period_s = 0), the average process and no servo motions.")
     _mode_vector(system, mode, modes or {})
     held = {m.name: m.values[mode[k]] for k, m in enumerate(m for c in system.components for m in c.modes)}
     for name, value in held.items():
