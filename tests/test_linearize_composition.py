@@ -138,7 +138,7 @@ def test_a_sliding_mode_servo_inside_its_boundary_layer_follows_its_generic_line
                                           "experiment.servo_duration_s": 0.05})
     target = params.experiment.servo_target_position_m
     at_target = _servo(params, _servo_drive_angle(params, target))
-    assert max(abs(v) for v in at_target.drift.values()) == 0.0  # the target is an equilibrium
+    assert max(abs(v) for v in at_target.drift.values()) < 1e-9  # the target is an equilibrium (to rounding)
     assert at_target.modes["boundary_layer"] == "inside"
     start = _servo(params)
     run = edmsim.simulate(params, "servo", "linear")
