@@ -18,21 +18,30 @@ through eq. (6),
 (``k`` = 6.57, the exponent of eq. 6), through its averaging filter; the error is
 ``e = Kc (V_m - V_ref)``, which is ``d`` itself when ``Kc = 1/S`` (the preset's choice), so
 the EDM loop is the position loop with the sensor filter in its feedback path.
+
+Both are derived by hand, for the PID; :func:`linearize_composition` takes the Jacobians of
+any composition (any controller kind, plant law and process model) from its compiled
+right-hand side, and the hand-derived models are its test oracle.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, overload
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 
 from edmsim.components.controllers.pid import PIDParams
 from edmsim.components.nonlinearities import backlash_play, dead_zone
 from edmsim.config.blocks import SystemParams
-from edmsim.errors import ParameterError
+from edmsim.errors import ParameterError, SimulationError
+from edmsim.simulation.experiments import experiment_spec, system_of
 from edmsim.simulation.operating_point import OperatingPoint, checked_params
+
+if TYPE_CHECKING:  # pragma: no cover
+    from edmsim.engine.system import System
 
 __all__ = [
     "BacklashNonlinearity",
@@ -40,10 +49,12 @@ __all__ = [
     "FrictionNonlinearity",
     "LimitCycle",
     "LimitCycleReport",
+    "LinearComposition",
     "LinearEDM",
     "LinearServo",
     "OperatingPoint",
     "linearize",
+    "linearize_composition",
     "predict_limit_cycles",
     "to_nlsys",
 ]
@@ -227,6 +238,248 @@ def _linearize_edm(params: SystemParams) -> LinearEDM:
                              inputs=["recession_speed", "voltage_disturbance"], outlist=["plant.gap"], outputs="gap",
                              name="edm")
     return LinearEDM(plant, sensor, controller, closed, op, params)
+
+
+# --- generic linearisation of a composition ------------------------------------------------------------
+_FD_STEP = float(np.finfo(float).eps) ** (1.0 / 3.0)
+"""The centre of the step ladder, relative: ``eps^(1/3)`` (about 6e-6), at which a plain
+central difference balances its truncation error ``h^2 f'''/6`` against its rounding error
+``eps f / h``."""
+_FD_LADDER = tuple(range(-8, 13))
+"""Steps ``2^k`` times the scaled one, smallest first: where a state's scale and its effect
+differ (a position added to a larger one), the best step is found on the ladder, not guessed."""
+
+_NO_JACOBIAN: dict[tuple[str, str], str] = {
+    ("friction", "stuck"): "the motor shaft is held by static friction, so its speed is pinned at 0, where the "
+                           "sliding friction switches sign",
+    ("guideway", "stuck"): "the screw is held by the guideway's static friction, so its speed is pinned at 0, where "
+                           "the sliding friction switches sign",
+    ("stop", "on the workpiece"): "the electrode rests on the workpiece, so its speed is pinned at 0 by the contact",
+    ("backlash", "gap"): "the gear teeth are apart, so the motor does not drive the screw (a model of motion that "
+                         "stays inside the free play, with the loop open)",
+}
+"""Mode values in which a linear model is refused: a state pinned by a constraint (its
+domain is a surface, not an open set) or, for the backlash gap, the transmission cut."""
+
+
+@dataclass(frozen=True)
+class LinearComposition:
+    """A composition linearised at an operating point, in one held mode vector.
+
+    ``model``: the python-control state-space model ``dx = A dx + B du``, ``dy = C dx + D du``
+    of the deviations from the operating point, with named states (every state of the
+    composition but its quadratures, the energy accounts that no derivative reads), inputs
+    (a parameter's ``component.name`` as ``component_name``: python-control keeps the dot
+    for ``subsystem.signal``) and outputs. ``state``, ``inputs``, ``outputs``: the operating
+    point's values. ``drift``: ``f(x0, u0)``, the state derivatives there (zero at an equilibrium; off one,
+    e.g. the EDM loop's steady feed, the linear model is that of the deviations from the
+    trajectory through ``x0``, exact while ``A`` is constant along it). ``modes``: the held
+    mode of every mode variable."""
+
+    model: Any
+    state: dict[str, float]
+    inputs: dict[str, float]
+    outputs: dict[str, float]
+    drift: dict[str, float]
+    modes: dict[str, str]
+
+
+def _mode_vector(system: System, mode: np.ndarray, modes: Mapping[str, str]) -> None:
+    """Set the mode variables named in ``modes`` (name -> value name), or refuse in one sentence."""
+    declared = {m.name: m for c in system.components for m in c.modes}
+    for name, value in modes.items():
+        if name not in declared:
+            raise ParameterError(f"modes = {name!r} is not a mode of this composition: choose from "
+                                 f"{', '.join(declared)}.")
+        if value not in declared[name].values:
+            raise ParameterError(f"modes[{name!r}] = {value!r} is not allowed: choose from "
+                                 f"{', '.join(map(repr, declared[name].values))}.")
+        mode[system.mode_index(name)] = declared[name].values.index(value)
+
+
+def linearize_composition(
+    params: SystemParams,
+    experiment: str = "servo",
+    *,
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+    state: Mapping[str, float] | None = None,
+    modes: Mapping[str, str] | None = None,
+    time_s: float = 0.0,
+) -> LinearComposition:
+    """The Jacobians of the composed system of ``params`` in ``experiment`` (any controller
+    kind, plant law and process model) at an operating point, as python-control models.
+
+    The Jacobians are central differences of the same compiled ``rhs`` and ``record`` that the
+    simulation integrates. The step is scaled per variable, ``eps^(1/3) max(|v|, scale)``
+    (``scale``: a state's declared tolerance scale; a parameter's ``|v|``, or 1 if it is 0),
+    and the derivative is taken on a ladder of steps ``2^-8 .. 2^12`` times that one:
+    central differences, Richardson-extrapolated in pairs (error O(h^4)), for each entry the
+    estimate nearest both its neighbours on the ladder. One step cannot serve a position
+    that is added to a larger one (the workpiece's in the gap ``z + ell - w``): its rounding
+    error would break the loop's translation invariance and leave a spurious slow pole. (The complex step would be exact
+    to rounding, but the compiled kernel is specialised to float64 arrays and numba's
+    ``math`` functions take no complex argument.)
+
+    Parameters
+    ----------
+    params, experiment
+        The composition, as :func:`~edmsim.simulation.experiments.simulate` builds it
+        (``params.linear()`` for the linear servo).
+    inputs
+        Each either a parameter slot ``"component.name"`` of the composition (the reference
+        ``position_reference.servo_target_position_m``, ``gap_sensor.reference_voltage_v``,
+        a gain ...), or a state name: an additive rate on that state's derivative (a
+        disturbance, e.g. ``workpiece_position_m``: the surface's speed).
+    outputs
+        Recorded signals (``electrode_position_m``, ``gap_m``, ``voltage_cmd_v`` ...).
+    state
+        State values (by name) of the operating point; the rest as the experiment's start
+        sets them from these (0, or a filter settled on its input).
+    modes
+        Mode values (by name, e.g. ``{"friction": "sliding +"}``) held during the
+        linearisation; the rest as the experiment's start settles them at ``state``.
+    time_s
+        The time of the operating point (for time-varying sources).
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name; time events (a sampled controller, the pulse process, servo
+        motions); a mode in which the Jacobian does not exist or the loop is cut
+        (:data:`_NO_JACOBIAN`: a stuck shaft, the electrode on the workpiece, the backlash
+        gap); an operating point
+        on or outside a guard of its modes, within the difference stencil (a switch of the
+        right-hand side, where only one-sided derivatives exist).
+    """
+    ct = _import_control()
+    experiment_spec(experiment)
+    system = system_of(checked_params(params), experiment)
+    mod = system.module
+    p = system.pack(params)
+    given = dict(state or {})
+    for name in given:
+        if name not in system.state_names:
+            raise ParameterError(f"state = {name!r} is not a state of this composition: choose from "
+                                 f"{', '.join(system.state_names)}.")
+    slots_given = np.array([system.state_index(name) for name in given], dtype=np.int64)
+    values = np.array([float(v) for v in given.values()])
+    x = np.zeros(system.n_states)
+    x[slots_given] = values
+    mode = np.zeros(max(system.n_modes, 1), np.int64)
+    mem = np.zeros(max(system.n_memory, 1))
+    mod.initial_state(x, mode, mem, p)  # the components' start from the given states (a filter on its input)
+    x[slots_given] = values
+    g = np.zeros(max(system.n_guards, 1))
+    if not mod.start(x, mode, mem, p, g):
+        raise ParameterError(f"state = {given!r} is not allowed: the modes do not settle at it (too many switches).")
+    if mod.next_event_s(mem) < math.inf:
+        timed = ", ".join(c.name for c in system.components if c.time_event)
+        raise ParameterError(f"the composition's time events ({timed}) are not allowed: what they hold between events "
+                             "is discrete state, with no continuous-time Jacobian; use a continuous controller "
+                             "(sample_period_s = 0), the average process and no servo motions.")
+    _mode_vector(system, mode, modes or {})
+    held = {m.name: m.values[mode[k]] for k, m in enumerate(m for c in system.components for m in c.modes)}
+    for name, value in held.items():
+        if (name, value) in _NO_JACOBIAN:
+            raise ParameterError(f"modes[{name!r}] = {value!r} is not allowed for linearisation: "
+                                 f"{_NO_JACOBIAN[name, value]}.")
+
+    quadrature = [s.quadrature for c in system.components for s in c.states]
+    kept = np.array([k for k, q in enumerate(quadrature) if not q], dtype=np.int64)
+    param_inputs, rate_inputs = [], []
+    for k, name in enumerate(inputs):
+        if name in system.param_names:
+            param_inputs.append((k, system.param_index(name)))
+        elif name in system.state_names and not quadrature[system.state_index(name)]:
+            rate_inputs.append((k, int(np.searchsorted(kept, system.state_index(name)))))
+        else:
+            states = ", ".join(system.state_names[i] for i in kept)
+            raise ParameterError(f"inputs = {name!r} is neither a parameter nor a state of this composition: choose "
+                                 f"from {', '.join(system.param_names)} or {states}.")
+    unknown = [name for name in outputs if name not in system.signal_names[1:]]
+    if unknown:
+        raise ParameterError(f"outputs = {unknown[0]!r} is not a signal of this composition: choose from "
+                             f"{', '.join(system.signal_names[1:])}.")
+    columns = np.array([system.signal_index(name) for name in outputs], dtype=np.int64)
+    guard_names = [gd.name for gd in system.guard_list]
+
+    def evaluate(xe: np.ndarray, pe: np.ndarray) -> np.ndarray | None:
+        """``f`` and the outputs at ``(xe, pe)`` in the held modes, or None if the point is
+        not strictly inside them (a guard <= 0)."""
+        m, c = mode.copy(), mem.copy()
+        mod.guards(time_s, xe, m, c, pe, g)
+        if not (g[: system.n_guards] > 0.0).all():
+            return None
+        dx = np.zeros(system.n_states)
+        mod.rhs(time_s, xe, m, c, pe, dx)
+        row = np.zeros((1, system.n_signals))
+        mod.record(time_s, xe, m, c, pe, row, 0)
+        return np.concatenate([dx[kept], row[0, columns]])
+
+    def refuse_on_guard(xe: np.ndarray, pe: np.ndarray) -> None:
+        m, c = mode.copy(), mem.copy()
+        mod.guards(time_s, xe, m, c, pe, g)
+        k = int(np.argmin(g[: system.n_guards]))
+        raise ParameterError(
+            f"the operating point is not inside its modes ({', '.join(f'{n} {v!r}' for n, v in held.items())}): "
+            f"guard {guard_names[k]!r} ({system.guard_list[k].description}) is {g[k]:.3g} within the difference "
+            "stencil, where the right-hand side switches and has no Jacobian; move the point into a mode."
+        )
+
+    def derivative(i: int, of_params: bool) -> np.ndarray:
+        """``d(f, y)/dv`` of state or parameter ``v`` (slot ``i``): central differences on the
+        step ladder :data:`_FD_LADDER`, Richardson-extrapolated in pairs; for each entry the
+        estimate nearest both its neighbours. Steps whose stencil leaves the modes are left
+        out; if fewer than four are left, the point is on a guard."""
+        point = p if of_params else x
+        scale = (abs(point[i]) or 1.0) if of_params else max(abs(point[i]), system.state_scales[i])
+        quotients: list[np.ndarray] = []
+        for k in _FD_LADDER:
+            h = _FD_STEP * scale * 2.0**k
+            up, down = point.copy(), point.copy()
+            up[i] += h
+            down[i] -= h
+            stencil = ((x, up), (x, down)) if of_params else ((up, p), (down, p))
+            fu, fd = evaluate(*stencil[0]), evaluate(*stencil[1])
+            if fu is None or fd is None:
+                if len(quotients) < 4:
+                    refuse_on_guard(*stencil[0 if fu is None else 1])
+                break
+            quotients.append((fu - fd) / (2 * h))
+        q = np.array(quotients)
+        extrapolated = (4 * q[:-1] - q[1:]) / 3
+        middle = extrapolated[1:-1]
+        spread = np.maximum(np.abs(middle - extrapolated[:-2]), np.abs(middle - extrapolated[2:]))
+        best = 1 + np.argmin(spread, axis=0)
+        return extrapolated[best, np.arange(q.shape[1])]
+
+    at = evaluate(x, p)
+    if at is None:
+        refuse_on_guard(x, p)
+    assert at is not None
+    n, ni, no = kept.size, len(inputs), len(outputs)
+    f0, y0 = at[:n], at[n:]
+    a, b, cc, d = np.zeros((n, n)), np.zeros((n, ni)), np.zeros((no, n)), np.zeros((no, ni))
+    for j, i in enumerate(kept):
+        column = derivative(int(i), of_params=False)
+        a[:, j], cc[:, j] = column[:n], column[n:]
+    for k, i in param_inputs:
+        column = derivative(i, of_params=True)
+        b[:, k], d[:, k] = column[:n], column[n:]
+    for k, j in rate_inputs:
+        b[j, k] = 1.0
+    if not all(np.isfinite(v).all() for v in (a, b, cc, d, f0, y0)):
+        raise SimulationError(f"the Jacobians of {experiment!r} at this operating point are not finite.")
+    names = [system.state_names[i] for i in kept]
+    labels = [name.replace(".", "_") for name in inputs]  # python-control keeps "." for subsystem.signal
+    model = ct.ss(a, b, cc, d, states=names, inputs=labels, outputs=list(outputs), name=experiment)
+    u0 = {name: float(p[system.param_index(name)]) if name in system.param_names else 0.0 for name in inputs}
+    return LinearComposition(
+        model=model, state=dict(zip(names, (float(v) for v in x[kept]), strict=True)), inputs=u0,
+        outputs=dict(zip(outputs, (float(v) for v in y0), strict=True)),
+        drift=dict(zip(names, (float(v) for v in f0), strict=True)), modes=held,
+    )
 
 
 def to_nlsys(params: SystemParams, *, smoothing_rad_s: float = 1e-2) -> Any:
