@@ -5,8 +5,8 @@
   it reads (found by probing its ``pack`` on the ``lee2016`` preset, so the list cannot drift
   from the code) and its functions' docstrings.
 * ``.. edmsim-parameters::`` - every parameter block and field: meaning, SI unit, typical
-  range and its source (:mod:`edmsim.parameters.info`), allowed values (the validation
-  metadata of :mod:`edmsim.config.blocks`), the ``lee2016`` value and the components that read it.
+  range and its source, and the allowed values (all declared in each field's metadata, read
+  by :func:`edmsim.parameters.info.field_info`), the ``lee2016`` value and the components that read it.
 * ``.. edmsim-api::`` - the API reference of every name in ``edmsim.__all__``.
 
 A component module without a page is a warning, and a page for a module that is no
@@ -45,7 +45,7 @@ from edmsim.components.controllers import CONTROLLERS
 from edmsim.config.blocks import BLOCKS, SystemParams
 from edmsim.errors import ParameterError
 from edmsim.parameters.block import _describe
-from edmsim.parameters.info import format_range, parameter_info
+from edmsim.parameters.info import ParameterInfo, field_info, format_range
 from edmsim.parameters.units import si_unit
 
 logger = logging.getLogger(__name__)
@@ -85,6 +85,14 @@ def field_paths(params: SystemParams) -> Iterator[tuple[str, dataclasses.Field[A
             yield f"{section}.{f.name}", f
 
 
+def declared(path: str, f: dataclasses.Field[Any]) -> ParameterInfo:
+    """What field ``f`` (at ``path``) declares it means: its unit, meaning, typical range and source."""
+    info = field_info(path, f.metadata)
+    if info is None:
+        raise ValueError(f"{path} declares no documentation: declare it with number(), switch() or choice()")
+    return info
+
+
 def _candidates(path: str, value: Any, f: dataclasses.Field[Any]) -> list[Any]:
     """Other values of a field to probe with: the other switch position or choices, or
     numbers between the value and the ends of its typical range (so that no probe is
@@ -93,7 +101,7 @@ def _candidates(path: str, value: Any, f: dataclasses.Field[Any]) -> list[Any]:
         return [not value]
     if f.metadata.get("choices") is not None:
         return [c for c in f.metadata["choices"] if c != value]
-    typical = parameter_info(path).typical
+    typical = declared(path, f).typical
     low, high = typical if typical is not None else (0.5 * value, 1.5 * value)
     numbers = [0.5 * (value + high), 0.5 * (value + low)] if value != 0.0 else [low, high]
     found = [round(n) for n in numbers] if isinstance(value, int) else numbers
@@ -182,7 +190,7 @@ def parameter_entries(
     for path in paths:
         section, name = path.split(".", 1)
         value = getattr(getattr(params, section), name)
-        info = parameter_info(path)
+        info = declared(path, fields[path])
         facts = [f"**{PRESET}:** {shown(value, info.unit)}", f"**allowed:** {allowed(fields[path], value)}"]
         if info.typical is not None:  # None: a switch or a choice, which "allowed" says
             facts.append(f"**typical:** {format_range(path, info.typical)} (source: {text(info.source)})")

@@ -23,13 +23,15 @@ from edmsim.config.blocks import (
     SaturationParams,
     SolverParams,
     SystemParams,
+    all_parameter_info,
     matched_control_gain_m_per_v,
+    parameter_info,
 )
 from edmsim.config.presets import PRESETS, get_preset, lee2016
 from edmsim.config.toml import load_config, parse_config, to_toml
 from edmsim.errors import ParameterError, PlausibilityWarning, SimulationError
 from edmsim.parameters.block import ControllerParams
-from edmsim.parameters.info import ParameterInfo, all_parameter_info, parameter_info
+from edmsim.parameters.info import ParameterInfo
 
 if TYPE_CHECKING:  # pragma: no cover - imported on first use (see __getattr__)
     from edmsim.simulation import batch

@@ -42,11 +42,10 @@ from typing import Any
 
 from edmsim.components.controllers import CONTROLLERS
 from edmsim.components.process.equations import reference_gap_m
-from edmsim.config.blocks import SystemParams
+from edmsim.config.blocks import SystemParams, parameter_info
 from edmsim.config.presets import get_preset
 from edmsim.config.toml import to_toml
 from edmsim.errors import ParameterError, SimulationError
-from edmsim.parameters.info import parameter_info
 from edmsim.parameters.units import display
 from edmsim.reporting.report import format_metric
 from edmsim.simulation.experiments import EXPERIMENTS, Model, simulate
@@ -115,8 +114,8 @@ def kind_block(base: SystemParams, kind: str) -> SystemParams:
 
 def _kind_sliders(kind: str) -> tuple[Slider, ...]:
     """One slider per number of controller ``kind``'s own block (``sample_period_s`` aside: a
-    sampled or a continuous law is chosen in a file), over the field's typical range from
-    :mod:`edmsim.parameters.info` (widened to hold the kind's default), in display units."""
+    sampled or a continuous law is chosen in a file), over the typical range its
+    declaration gives (widened to hold the kind's default), in display units."""
     block = kind_block(get_preset("lee2016"), kind).controller
     sliders = []
     for field in dataclasses.fields(block):

@@ -14,14 +14,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
 from edmsim.compiler.jit import python_function
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m, gap_voltage_v
 from edmsim.errors import ParameterError
-from edmsim.parameters.block import ControllerParams, _Block, _num, _rule
-from edmsim.parameters.info import unknown_path
+from edmsim.parameters.block import ControllerParams, _Block, choice, number, switch
+from edmsim.parameters.info import ParameterInfo, field_info, unknown_path
 
 __all__ = [
     "MotorParams",
@@ -38,8 +38,15 @@ __all__ = [
     "SolverParams",
     "SystemParams",
     "BLOCKS",
+    "block_fields",
+    "parameter_info",
+    "all_parameter_info",
     "matched_control_gain_m_per_v",
 ]
+
+_SERVO_MOTORS = "small PMDC servo motor catalogues (10 W to 1 kW, 12-48 V)"
+_GEN = "EDM literature on generators (MODEL.md)"
+_PAPER6 = "the paper's eq. (6)"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,12 +59,36 @@ class MotorParams(_Block):
     """
 
     section: ClassVar[str] = "motor"
-    armature_resistance_ohm: float = _num(gt=0)
-    armature_inductance_h: float = _num(gt=0)
-    torque_constant_nm_per_a: float = _num(gt=0)
-    back_emf_constant_v_s_per_rad: float = _num(gt=0)
-    rotor_inertia_kg_m2: float = _num(gt=0)
-    viscous_friction_nm_s_per_rad: float = _num(ge=0)
+    armature_resistance_ohm: float = number(
+        gt=0, unit="Ω", typical=(0.2, 30.0),
+        meaning="Armature (winding) resistance R_a, eq. (1)",
+        source=_SERVO_MOTORS,
+    )
+    armature_inductance_h: float = number(
+        gt=0, unit="H", typical=(1e-5, 1e-2),
+        meaning="Armature inductance L_a, eq. (1)",
+        source=f"{_SERVO_MOTORS}: 0.01-10 mH (CTMS's 2.75 µH lies below)",
+    )
+    torque_constant_nm_per_a: float = number(
+        gt=0, unit="N·m/A", typical=(5e-3, 0.5),
+        meaning="Torque constant K_t, torque per armature current, eq. (2)",
+        source=_SERVO_MOTORS,
+    )
+    back_emf_constant_v_s_per_rad: float = number(
+        gt=0, unit="V·s/rad", typical=(5e-3, 0.5),
+        meaning="Back-EMF constant K_e, eq. (1); equal to K_t in SI for an ideal PMDC motor",
+        source=_SERVO_MOTORS,
+    )
+    rotor_inertia_kg_m2: float = number(
+        gt=0, unit="kg·m²", typical=(1e-7, 1e-3),
+        meaning="Rotor inertia J, eq. (2)",
+        source=_SERVO_MOTORS,
+    )
+    viscous_friction_nm_s_per_rad: float = number(
+        ge=0, unit="N·m·s/rad", typical=(1e-8, 1e-3),
+        meaning="Viscous friction B of the motor shaft, eqs. (2)-(3) (linear, in the linear model too)",
+        source=f"{_SERVO_MOTORS} (damping constant; CTMS 3.5e-6 N·m·s/rad)",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -71,12 +102,32 @@ class FrictionParams(_Block):
     """
 
     section: ClassVar[str] = "friction"
-    enabled: bool = True
-    coulomb_torque_nm: float = _num(ge=0)
-    stiction_enabled: bool = True
-    breakaway_torque_nm: float = _num(ge=0)
-    stribeck_enabled: bool = True
-    stribeck_velocity_rad_s: float = _num(gt=0)
+    enabled: bool = switch(default=True, meaning="Nonlinear shaft friction (Coulomb, stiction, Stribeck) on")
+    coulomb_torque_nm: float = number(
+        ge=0, unit="N·m", typical=(1e-5, 0.05),
+        meaning="Coulomb friction torque T_C at the motor shaft, eq. (3)",
+        source=f"{_SERVO_MOTORS}: friction torque (no-load current times K_t), 0.1-5 % of stall torque",
+    )
+    stiction_enabled: bool = switch(
+        default=True,
+        meaning="Stiction on: a shaft at rest stays stuck while the driving torque is below the breakaway torque",
+    )
+    breakaway_torque_nm: float = number(
+        ge=0, unit="N·m", typical=(1e-5, 0.08),
+        meaning="Breakaway (static) friction torque T_S at the motor shaft, >= Coulomb",
+        source="friction literature (Armstrong-Hélouvry, Dupont & Canudas de Wit, Automatica 1994): static friction "
+               "1-2 times Coulomb, on the Coulomb range",
+    )
+    stribeck_enabled: bool = switch(
+        default=True,
+        meaning="Stribeck curve from breakaway to Coulomb on (else a step at zero speed)",
+    )
+    stribeck_velocity_rad_s: float = number(
+        gt=0, unit="rad/s", typical=(0.01, 30.0),
+        meaning="Stribeck velocity ω_s of exp(-(ω/ω_s)²) at the motor shaft",
+        source="friction literature (Armstrong-Hélouvry et al. 1994): Stribeck velocities of 1e-4 to 1e-1 m/s at the "
+               "contact, over contact radii of 3 mm to 10 mm",
+    )
 
     def _check(self) -> None:
         if self.stiction_enabled and self.breakaway_torque_nm < self.coulomb_torque_nm:
@@ -91,8 +142,12 @@ class DeadZoneParams(_Block):
     """Dead band on the drive input voltage (Fig. 5): ``y = 0`` for ``|x| <= d``, else ``x - d sgn(x)``."""
 
     section: ClassVar[str] = "dead_zone"
-    enabled: bool = True
-    half_width_v: float = _num(ge=0)
+    enabled: bool = switch(default=True, meaning="Dead band on the drive input voltage on (Fig. 5)")
+    half_width_v: float = number(
+        ge=0, unit="V", typical=(0.01, 2.5),
+        meaning="Dead-band half width d: inputs of magnitude up to d give no output",
+        source="PWM servo amplifier datasheets: dead bands up to a few % of a 24-48 V supply",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -103,8 +158,12 @@ class SaturationParams(_Block):
     limited *and* the error would push it further into the limit."""
 
     section: ClassVar[str] = "saturation"
-    enabled: bool = True
-    voltage_limit_v: float = _num(gt=0)
+    enabled: bool = switch(default=True, meaning="Amplifier output voltage limit on")
+    voltage_limit_v: float = number(
+        gt=0, unit="V", typical=(5.0, 200.0),
+        meaning="Amplifier output voltage limit (the supply rail); controllers limit their output to it",
+        source="servo amplifier datasheets: 12-48 V for small DC servos, up to about 170 V from rectified mains",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -116,10 +175,23 @@ class BacklashParams(_Block):
     """
 
     section: ClassVar[str] = "backlash"
-    enabled: bool = True
-    half_width_rad: float = _num(ge=0)
-    contact_stiffness_nm_per_rad: float = _num(gt=0)
-    contact_damping_nm_s_per_rad: float = _num(ge=0)
+    enabled: bool = switch(default=True, meaning="Gear backlash on (Fig. 6b, elastic contact)")
+    half_width_rad: float = number(
+        ge=0, unit="rad", typical=(1e-4, 1e-2),
+        meaning="Backlash half width b at the screw side (total play 2 b)",
+        source="gearhead catalogues: total backlash of 1-3 arcmin (precision planetary) to 10-60 arcmin (spur gear "
+               "pairs)",
+    )
+    contact_stiffness_nm_per_rad: float = number(
+        gt=0, unit="N·m/rad", typical=(1e2, 1e6),
+        meaning="Torsional stiffness k of the gear mesh in contact",
+        source="gearhead catalogues: torsional stiffness of about 0.03-300 N·m/arcmin for small to mid-size gearheads",
+    )
+    contact_damping_nm_s_per_rad: float = number(
+        ge=0, unit="N·m·s/rad", typical=(1e-4, 10.0),
+        meaning="Damping c of the gear mesh in contact (the contact pushes only)",
+        source="chosen: damping ratios 0.01-2 of the mesh mode, c = 2 ζ √(k J), over the stiffness and inertia ranges",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -134,13 +206,43 @@ class DrivetrainParams(_Block):
     """
 
     section: ClassVar[str] = "drivetrain"
-    gear_ratio: float = _num(gt=0)
-    screw_inertia_kg_m2: float = _num(gt=0)
-    screw_viscous_friction_nm_s_per_rad: float = _num(ge=0)
-    lead_m: float = _num(gt=0)
-    ram_mass_kg: float = _num(ge=0)
-    gravity_acceleration_m_s2: float = _num(ge=0, default=0.0)
-    guideway_friction_n: float = _num(ge=0, default=0.0)
+    gear_ratio: float = number(
+        gt=0, unit="", typical=(1.0, 100.0),
+        meaning="Gear ratio n: motor turns per screw turn",
+        source="servo gearhead and belt catalogues: 1:1 (direct) to 100:1",
+    )
+    screw_inertia_kg_m2: float = number(
+        gt=0, unit="kg·m²", typical=(1e-7, 5e-3),
+        meaning="Lead screw inertia J_screw",
+        source="ball screw catalogues: steel screws of 8-40 mm diameter and 0.1-1.5 m length, J = rho π r⁴ L / 2",
+    )
+    screw_viscous_friction_nm_s_per_rad: float = number(
+        ge=0, unit="N·m·s/rad", typical=(1e-6, 1e-2),
+        meaning="Viscous friction of the screw bearings and nut",
+        source="chosen: bearing and nut drag, around lee2016's",
+    )
+    lead_m: float = number(
+        gt=0, unit="m", typical=(1e-3, 4e-2),
+        meaning="Screw lead p: travel per screw turn, v = (p / 2π) ω_screw",
+        source="ball screw catalogues: leads of 1-40 mm",
+    )
+    ram_mass_kg: float = number(
+        ge=0, unit="kg", typical=(0.1, 1000.0),
+        meaning="Mass m of the ram (quill) with electrode holder and electrode",
+        source="chosen: from a small die-sinking quill (1 kg) to large machines' rams (hundreds of kg)",
+    )
+    gravity_acceleration_m_s2: float = number(
+        ge=0, default=0.0, unit="m/s²", typical=(0.0, 9.81),
+        meaning="Acceleration of gravity along the axis, towards the workpiece; the ram's weight m g loads the screw "
+                "(0: a horizontal axis, off)",
+        source="0 on a horizontal axis, standard gravity 9.81 m/s² on a vertical die-sinking axis",
+    )
+    guideway_friction_n: float = number(
+        ge=0, default=0.0, unit="N", typical=(0.0, 50.0),
+        meaning="Coulomb friction force of the ram's guideway, with a stuck state at rest (0: off)",
+        source="chosen: friction coefficients of 0.005-0.01 (rolling guides) to 0.1 (plain slides) on a ram of a few "
+               "kg with a guide preload of up to a few hundred N",
+    )
 
 
 def block_fields(section: str) -> dict[str, dataclasses.Field[Any]]:
@@ -150,6 +252,39 @@ def block_fields(section: str) -> dict[str, dataclasses.Field[Any]]:
 
         return {f.name: f for module in CONTROLLERS.values() for f in dataclasses.fields(module.Params)}
     return {f.name: f for f in dataclasses.fields(BLOCKS[section])} if section in BLOCKS else {}
+
+
+def all_parameter_info() -> dict[str, ParameterInfo]:
+    """What every field means, read from its declaration (its metadata), keyed by path in the
+    order of a parameter file; the controller's fields are those of every registered kind."""
+    found = {}
+    for section in BLOCKS:
+        for name, f in block_fields(section).items():
+            info = field_info(f"{section}.{name}", f.metadata)
+            if info is not None:
+                found[info.path] = info
+    return found
+
+
+def parameter_info(path: str) -> ParameterInfo:
+    """What one field means, e.g. ``"motor.armature_resistance_ohm"``: its meaning, SI unit,
+    typical range and source, as its block declares them.
+
+    >>> info = parameter_info("motor.armature_resistance_ohm")
+    >>> info.unit, info.typical
+    ('Ω', (0.2, 30.0))
+
+    Raises
+    ------
+    ParameterError
+        For an unknown path, naming the closest valid one.
+    """
+    section, _, name = path.partition(".")
+    f = block_fields(section).get(name)
+    info = None if f is None else field_info(path, f.metadata)
+    if info is None:
+        raise unknown_path(path, list(all_parameter_info()))
+    return info
 
 
 def controller_class(kind: Any) -> type[ControllerParams]:
@@ -174,25 +309,98 @@ class ProcessParams(_Block):
     """
 
     section: ClassVar[str] = "process"
-    open_circuit_voltage_v: float = _num(gt=0)
-    arc_voltage_v: float = _num(gt=0)
-    short_circuit_voltage_v: float = _num(ge=0)
-    gap_current_a: float = _num(gt=0)
-    pulse_on_time_s: float = _num(gt=0)
-    pulse_off_time_s: float = _num(gt=0)
-    removal_constant: float = _num(ge=0)
-    material_factor_m3_per_j: float = _num(ge=0)
-    electrode_area_m2: float = _num(gt=0)
-    breakdown_coefficient: float = _num(gt=0)
-    breakdown_exponent: float = _num(gt=0)
-    reference_ignition_delay_s: float = _num(gt=0)
-    control_gain_m_per_v: float = _num(gt=0)
-    voltage_filter_time_s: float = _num(ge=0)
-    sparking_frequency: Literal["ignition_delay", "fixed"] = field(
-        metadata=_rule(choices=("ignition_delay", "fixed"))
+    open_circuit_voltage_v: float = number(
+        gt=0, unit="V", typical=(80.0, 300.0),
+        meaning="Open-circuit voltage V_max of the generator, eq. (7)",
+        source=_GEN,
     )
-    model: Literal["average", "pulse"] = field(default="average", metadata=_rule(choices=("average", "pulse")))
-    wear_ratio: float = _num(ge=0, le=10, default=0.0)
+    arc_voltage_v: float = number(
+        gt=0, unit="V", typical=(15.0, 30.0),
+        meaning="Discharge (arc) voltage V_arc, eqs. (5) and (7)",
+        source=f"{_GEN}: 20-25 V, widened by 5 V",
+    )
+    short_circuit_voltage_v: float = number(
+        ge=0, unit="V", typical=(0.0, 5.0),
+        meaning="Gap voltage in contact (short circuit)",
+        source="chosen: MODEL.md's 'near zero', a few volts of cables",
+    )
+    gap_current_a: float = number(
+        gt=0, unit="A", typical=(1.0, 50.0),
+        meaning="Discharge current I_gap, eq. (5)",
+        source=_GEN,
+    )
+    pulse_on_time_s: float = number(
+        gt=0, unit="s", typical=(1e-6, 1e-3),
+        meaning="Pulse on time t_on, eqs. (5) and (7)",
+        source=_GEN,
+    )
+    pulse_off_time_s: float = number(
+        gt=0, unit="s", typical=(1e-6, 1e-3),
+        meaning="Pulse off time t_off, eq. (7)",
+        source=_GEN,
+    )
+    removal_constant: float = number(
+        ge=0, unit="", typical=(0.1, 10.0),
+        meaning="Dimensionless removal constant C, eq. (5)",
+        source="chosen: of order one",
+    )
+    material_factor_m3_per_j: float = number(
+        ge=0, unit="m³/J", typical=(5e-15, 5e-11),
+        meaning="Material factor alpha, removed volume per discharge energy, eq. (5)",
+        source="EDM handbooks: removal of about 0.01-10 mm³/min per ampere (finishing to roughing of steel), at 25 V",
+    )
+    electrode_area_m2: float = number(
+        gt=0, unit="m²", typical=(1e-6, 1e-2),
+        meaning="Electrode (machined) area; the removal rate over it is the surface's recession speed",
+        source="chosen: die-sinking electrodes of 1 mm² to 100 cm²",
+    )
+    breakdown_coefficient: float = number(
+        gt=0, unit="s/mᵇ", typical=(1.04e23, 1.04e27),
+        meaning="Breakdown coefficient a of t_d = a δ^b, eq. (6), δ in m and t_d in s",
+        source=f"{_PAPER6}: two decades either side move the reference gap by a factor of 2, within the 10-50 µm "
+               "working gap",
+    )
+    breakdown_exponent: float = number(
+        gt=0, unit="", typical=(5.0, 8.0),
+        meaning="Breakdown exponent b of t_d = a δ^b, eq. (6)",
+        source="chosen: around the 6.57 of the paper's eq. (6)",
+    )
+    reference_ignition_delay_s: float = number(
+        gt=0, unit="s", typical=(1e-7, 1e-4),
+        meaning="Reference ignition delay t_d,ref: the servo holds the gap whose delay this is",
+        source="EDM literature: ignition delays of 0.1 µs to tens of µs, below the pulse on time",
+    )
+    control_gain_m_per_v: float = number(
+        gt=0, unit="m/V", typical=(3.6e-9, 3.6e-5),
+        meaning="EDM loop gain K_c of the error e = K_c (V_g - V_ref) in metres; a fixed input: it does not follow the "
+                "other process values (matched_control_gain_m_per_v gives the matched 1 / (dV_g/dδ) at the reference "
+                "gap)",
+        source="chosen: two decades either side of the lee2016 matched value",
+    )
+    voltage_filter_time_s: float = number(
+        ge=0, unit="s", typical=(1e-5, 1e-2),
+        meaning="Time constant of the gap-voltage averaging filter the controller sees; 0: none",
+        source="chosen: a few to hundreds of pulse periods",
+    )
+    sparking_frequency: Literal["ignition_delay", "fixed"] = choice(
+        choices=("ignition_delay", "fixed"),
+        meaning="Sparking frequency F_s of eq. (5): 'ignition_delay' 1 / (t_d + t_on + t_off) or 'fixed' 1 / (t_on + "
+                "t_off)",
+    )
+    model: Literal["average", "pulse"] = choice(
+        choices=("average", "pulse"), default="average",
+        meaning="EDM process: 'average' (eqs. 5-7) or 'pulse' (stochastic pulse train)",
+        source="chosen: average is the paper's",
+    )
+    wear_ratio: float = number(
+        ge=0, le=10, default=0.0, unit="", typical=(1e-3, 0.5),
+        meaning="Relative electrode wear: electrode volume lost per workpiece volume removed, over the electrode area "
+                "(0: no wear)",
+        source="below 1 % for a positive graphite or copper electrode on steel with long pulses (carbon deposition: "
+               "Mohri et al., CIRP Annals 44(1), 1995; Kunieda et al., CIRP Annals 54(2), 2005); a few to tens of "
+               "percent with short finishing pulses or a negative electrode (MODEL.md; the wear ratio rises with the "
+               "pulse frequency: Juvkam-Wold, MIT thesis, 1967); lee2016: 0, chosen (the paper has no wear)",
+    )
 
     def _check(self) -> None:
         if self.arc_voltage_v >= self.open_circuit_voltage_v:
@@ -238,29 +446,114 @@ class PulseParams(_Block):
     """
 
     section: ClassVar[str] = "pulse"
-    window_s: float = _num(gt=0)
-    seed: int = _num(ge=0, le=2**53 - 1)
-    delay_law: Literal["exponential", "weibull", "sparc", "weibull_mixture"] = field(
-        metadata=_rule(choices=("exponential", "weibull", "sparc", "weibull_mixture"))
+    window_s: float = number(
+        gt=0, unit="s", typical=(2e-5, 1e-3),
+        meaning="Pulse-clock window: the pulse train is simulated pulse by pulse over each window",
+        source="chosen: a few to tens of pulse periods, below the 0.2 ms sensor filter",
     )
-    weibull_shape: float = _num(gt=0, le=100)
-    open_timeout_s: float = _num(gt=0)
-    crater_cv: float = _num(ge=0, le=10)
-    arcs_enabled: bool = True
-    deionisation_time_s: float = _num(ge=0)
-    arc_removal_fraction: float = _num(ge=0, le=1)
-    debris_enabled: bool = True
-    flushing_time_s: float = _num(gt=0)
-    debris_delay_fraction: float = _num(gt=0)
-    debris_arc_fraction: float = _num(gt=0)
-    debris_bridge_fraction: float = _num(gt=0)
-    open_current_threshold_a: float = _num(gt=0)
-    short_voltage_threshold_v: float = _num(gt=0)
-    arc_delay_threshold_s: float = _num(ge=0)
-    mixture_critical_gap_m: float = _num(gt=0, default=9.0e-6)
-    mixture_transition_gap_m: float = _num(gt=0, default=1.0e-6)
-    mixture_fast_shape: float = _num(gt=0, le=100, default=1.0)
-    mixture_fast_delay_fraction: float = _num(gt=0, default=0.1)
+    seed: int = number(
+        ge=0, le=2**53 - 1, unit="", typical=(0.0, 1e6),
+        meaning="Seed of the counter-based random numbers (SplitMix64); same seed, same run to the bit",
+        source="chosen: any whole number below 2**53; seeds 0 .. N-1 for N runs",
+    )
+    delay_law: Literal["exponential", "weibull", "sparc", "weibull_mixture"] = choice(
+        choices=("exponential", "weibull", "sparc", "weibull_mixture"),
+        meaning="Law of the ignition delay: 'exponential' (Laue) or 'weibull' with eq. (6)'s mean, 'sparc' (SPARC's "
+                "hazard ln 2 / (0.48 g² - 3.69 g + 14.05) per µs, g in µm) or 'weibull_mixture' (two Weibull regimes "
+                "split at a critical gap)",
+        source="von Laue 1925; Kunieda et al., CIRP Annals 54(2), 2005; IEC 62539 for Weibull; SPARC "
+               "(github.com/geduardo/SPARC, MIT); Esteves et al., JMMP 7(5), 177, 2023 for the mixture",
+    )
+    weibull_shape: float = number(
+        gt=0, le=100, unit="", typical=(1.0, 4.0),
+        meaning="Weibull shape k of the ignition delay (k = 1 is exponential)",
+        source="IEC 62539 / IEEE 930: breakdown-time shapes of a few",
+    )
+    open_timeout_s: float = number(
+        gt=0, unit="s", typical=(1e-5, 1e-2),
+        meaning="Longest wait for breakdown before the generator ends the pulse as open",
+        source="chosen: 100 on-times, far beyond the 2 us reference delay",
+    )
+    crater_cv: float = number(
+        ge=0, le=10, unit="", typical=(0.1, 0.6),
+        meaning="Coefficient of variation of the lognormal crater volume",
+        source="chosen: single-discharge crater volumes scatter by tens of percent",
+    )
+    arcs_enabled: bool = switch(
+        default=True,
+        meaning="Arcs on (clean-gap arcs from incomplete deionisation and debris arcs)",
+        source="chosen",
+    )
+    deionisation_time_s: float = number(
+        ge=0, unit="s", typical=(0.0, 5e-6),
+        meaning="Deionisation time constant: a clean gap arcs with probability exp(-t_off / tau)",
+        source="chosen: plasma channels deionise in a few us (Kunieda et al. 2005)",
+    )
+    arc_removal_fraction: float = number(
+        ge=0, le=1, unit="", typical=(0.0, 1.0),
+        meaning="Removal of an arc relative to a normal discharge",
+        source="chosen: arcs burn at one spot and remove less",
+    )
+    debris_enabled: bool = switch(
+        default=True,
+        meaning="Debris concentration state on (removal adds debris, flushing removes it)",
+        source="chosen",
+    )
+    flushing_time_s: float = number(
+        gt=0, unit="s", typical=(1e-4, 1e-1),
+        meaning="Flushing time constant at the reference gap; it scales as (gap_ref / gap)**2",
+        source="chosen: Poiseuille flow in a slot; ms for side flushing of a 1 cm2 face",
+    )
+    debris_delay_fraction: float = number(
+        gt=0, unit="", typical=(1e-4, 1e-1),
+        meaning="Debris volume fraction that halves eq. (6)'s ignition delay",
+        source="chosen: debris lowers the breakdown strength (Schumacher, CIRP Annals 1990)",
+    )
+    debris_arc_fraction: float = number(
+        gt=0, unit="", typical=(1e-4, 1e-1),
+        meaning="Debris volume fraction scale of the arc probability 1 - exp(-c / c_arc)",
+        source="chosen: arcs rise with contamination (Schumacher 1990)",
+    )
+    debris_bridge_fraction: float = number(
+        gt=0, unit="", typical=(1e-4, 1.0),
+        meaning="Debris volume fraction scale of a debris-bridge short at the reference gap",
+        source="chosen: bridges need dense debris across a narrow gap",
+    )
+    open_current_threshold_a: float = number(
+        gt=0, unit="A", typical=(0.1, 5.0),
+        meaning="A pulse whose current stays below this is open",
+        source="chosen: a small fraction of the discharge current",
+    )
+    short_voltage_threshold_v: float = number(
+        gt=0, unit="V", typical=(2.0, 15.0),
+        meaning="A discharge below this voltage is a short circuit",
+        source="chosen: below the 20-25 V burning voltage of a spark",
+    )
+    arc_delay_threshold_s: float = number(
+        ge=0, unit="s", typical=(0.0, 5e-7),
+        meaning="A discharge with a shorter ignition delay is an arc",
+        source="chosen: delay-based arc detection, as pulse discriminators do",
+    )
+    mixture_critical_gap_m: float = number(
+        gt=0, default=9.0e-6, unit="m", typical=(5e-6, 2e-5),
+        meaning="Weibull mixture: the critical gap where the fast regime gives way to the slow one",
+        source="Esteves, Hensen, Kuffa & Wegener, JMMP 7(5), 177, 2023: about 8-10 µm in wire EDM",
+    )
+    mixture_transition_gap_m: float = number(
+        gt=0, default=1.0e-6, unit="m", typical=(1e-7, 5e-6),
+        meaning="Weibull mixture: width of the logistic switch between the regimes around the critical gap",
+        source="chosen: the source gives a critical value, not a width",
+    )
+    mixture_fast_shape: float = number(
+        gt=0, le=100, default=1.0, unit="", typical=(0.5, 4.0),
+        meaning="Weibull mixture: shape of the fast (narrow-gap) regime; the slow regime's is weibull_shape",
+        source="chosen: the source gives no value here",
+    )
+    mixture_fast_delay_fraction: float = number(
+        gt=0, default=0.1, unit="", typical=(0.01, 1.0),
+        meaning="Weibull mixture: mean delay of the fast regime over eq. (6)'s (the slow regime's)",
+        source="chosen: the source gives no value here",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -271,13 +564,41 @@ class MotionParams(_Block):
     pulse window spends at least ``short_retract_fraction`` of its time in short circuit."""
 
     section: ClassVar[str] = "motions"
-    jump_enabled: bool = False
-    jump_height_m: float = _num(gt=0)
-    jump_period_s: float = _num(gt=0)
-    jump_speed_m_s: float = _num(gt=0)
-    short_retract_enabled: bool = False
-    short_retract_height_m: float = _num(gt=0)
-    short_retract_fraction: float = _num(gt=0, le=1)
+    jump_enabled: bool = switch(
+        default=False,
+        meaning="Periodic jump (retract and approach) for flushing",
+        source="chosen: off by default",
+    )
+    jump_height_m: float = number(
+        gt=0, unit="m", typical=(5e-5, 2e-3),
+        meaning="Jump height above the working position",
+        source="chosen: 0.05-2 mm jumps",
+    )
+    jump_period_s: float = number(
+        gt=0, unit="s", typical=(0.05, 5.0),
+        meaning="Time from one jump's start to the next",
+        source="chosen: jumps every 0.1-few s",
+    )
+    jump_speed_m_s: float = number(
+        gt=0, unit="m/s", typical=(1e-3, 0.1),
+        meaning="Electrode speed of the jump's reference, up and down",
+        source="chosen: tens of mm/s, as real EDM axes",
+    )
+    short_retract_enabled: bool = switch(
+        default=False,
+        meaning="Retract when a pulse window is mostly short circuit",
+        source="chosen",
+    )
+    short_retract_height_m: float = number(
+        gt=0, unit="m", typical=(5e-6, 2e-4),
+        meaning="Height of the retract on short circuit",
+        source="chosen",
+    )
+    short_retract_fraction: float = number(
+        gt=0, le=1, unit="", typical=(0.1, 1.0),
+        meaning="Share of a window's time in short circuit that triggers a retract",
+        source="chosen",
+    )
 
     def _check(self) -> None:
         travel_s = 2.0 * self.jump_height_m / self.jump_speed_m_s
@@ -298,12 +619,37 @@ class ExperimentParams(_Block):
     """Inputs and durations of the paper's three experiments (its section 3)."""
 
     section: ClassVar[str] = "experiment"
-    open_loop_voltage_v: float = _num(gt=0)
-    open_loop_duration_s: float = _num(gt=0)
-    servo_duration_s: float = _num(gt=0)
-    edm_duration_s: float = _num(gt=0)
-    initial_electrode_position_m: float = _num(gt=0)
-    servo_target_position_m: float = _num(ge=0)
+    open_loop_voltage_v: float = number(
+        gt=0, unit="V", typical=(1.0, 200.0),
+        meaning="Open-loop step voltage (Fig. 9)",
+        source="chosen: within the amplifier's typical range",
+    )
+    open_loop_duration_s: float = number(
+        gt=0, unit="s", typical=(1e-3, 10.0),
+        meaning="Open-loop run duration",
+        source="chosen: several mechanical time constants",
+    )
+    servo_duration_s: float = number(
+        gt=0, unit="s", typical=(1e-3, 60.0),
+        meaning="Servo run duration",
+        source="chosen: milliseconds to a minute",
+    )
+    edm_duration_s: float = number(
+        gt=0, unit="s", typical=(1e-3, 600.0),
+        meaning="EDM run duration",
+        source="chosen: milliseconds to minutes of machining",
+    )
+    initial_electrode_position_m: float = number(
+        gt=0, unit="m", typical=(1e-5, 0.05),
+        meaning="Initial electrode position z(0) above the workpiece surface (the paper: 280 µm)",
+        source="chosen: from the working gap to a 50 mm approach",
+    )
+    servo_target_position_m: float = number(
+        ge=0, unit="m", typical=(1e-6, 0.05),
+        meaning="Electrode position the servo experiment commands (the paper: the 21.13 µm reference gap; a fixed "
+                "value, it does not follow process.reference_ignition_delay_s)",
+        source="chosen: up to a 50 mm move",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -317,12 +663,37 @@ class SolverParams(_Block):
     """
 
     section: ClassVar[str] = "solver"
-    rtol: float = _num(gt=0, le=0.1)
-    atol: float = _num(gt=0, le=0.1)
-    max_step_s: float = _num(gt=0)
-    output_interval_s: float = _num(gt=0)
-    max_steps: int = _num(ge=1, le=1e12)
-    method: str = _num(default="auto", choices=("auto", "dopri5"))
+    rtol: float = number(
+        gt=0, le=0.1, unit="", typical=(1e-12, 1e-3),
+        meaning="Relative tolerance of the adaptive integrator",
+        source="chosen: round-off below 1e-12, poor event timing above 1e-3",
+    )
+    atol: float = number(
+        gt=0, le=0.1, unit="", typical=(1e-13, 1e-3),
+        meaning="Absolute tolerance, relative to each state's scale (1 A, 1 rad/s, 1 rad, 1 V, 1 µm, 1 J)",
+        source="chosen: as rtol",
+    )
+    max_step_s: float = number(
+        gt=0, unit="s", typical=(1e-6, 10.0),
+        meaning="Largest step the integrator takes (guards are checked inside every step, so it is not needed to catch "
+                "a switch; a batch variant holds max_step_s / output_interval_s more output rows)",
+        source="chosen: 1 µs to a long run's length",
+    )
+    output_interval_s: float = number(
+        gt=0, unit="s", typical=(1e-7, 0.1),
+        meaning="Interval between output samples",
+        source="chosen: from pulse-level detail to coarse long runs",
+    )
+    max_steps: int = number(
+        ge=1, le=1e12, unit="", typical=(1e3, 1e10),
+        meaning="Largest number of steps a run may take before it fails",
+        source="chosen: enough for minutes of simulated time",
+    )
+    method: str = choice(
+        choices=("auto", "dopri5"), default="auto",
+        meaning="Integration method: 'auto' goes on from Dormand-Prince 5(4) with the L-stable Rosenbrock method "
+                "Rodas4 while a phase is stiff (Hairer's stiffness test), 'dopri5' keeps Dormand-Prince throughout",
+    )
 
 
 BLOCKS: dict[str, type[_Block]] = {
@@ -445,7 +816,8 @@ class SystemParams:
             fields = {f.name for f in known}
             for key in kv:
                 if key not in fields:
-                    raise unknown_path(f"{section}.{key}", [f"{section}.{name}" for name in fields])
+                    valid = [f"{section}.{name}" for name in fields]
+                    raise unknown_path(f"{section}.{key}", valid, list(all_parameter_info()))
         changes: dict[str, Any] = {s: self.replace_block(s, kv) for s, kv in sections.items()}
         return dataclasses.replace(self, **changes)
 

@@ -1,13 +1,13 @@
-"""``--explain``: what a parameter or a block means, with its value in a preset."""
+"""``--explain``: what a parameter or a block means (as its fields declare it), with its value in a preset."""
 
 from __future__ import annotations
 
 import dataclasses
 
 from edmsim.components.controllers import CONTROLLERS
-from edmsim.config.blocks import SystemParams
+from edmsim.config.blocks import SystemParams, all_parameter_info
 from edmsim.errors import ParameterError
-from edmsim.parameters.info import _INFO, _did_you_mean, format_value
+from edmsim.parameters.info import did_you_mean, format_value
 
 __all__ = ["explain"]
 
@@ -23,14 +23,15 @@ def explain(name: str, params: SystemParams | None = None, preset: str = "these 
         Amplifier output voltage limit on: a switch, on or off.
         In lee2016: True.
     """
-    paths = [name] if name in _INFO else [p for p in _INFO if p.startswith(f"{name}.")]
+    known = all_parameter_info()
+    paths = [name] if name in known else [p for p in known if p.startswith(f"{name}.")]
     if not paths:
-        hint = _did_you_mean(name, [*sorted({p.partition(".")[0] for p in _INFO}), *_INFO])
+        hint = did_you_mean(name, [*sorted({p.partition(".")[0] for p in known}), *known])
         raise ParameterError(f"{name!r} is neither a parameter path nor a block: {hint}")
     lines = []
     for path in paths:
         section, _, field = path.partition(".")
-        lines += [path, f"    {_INFO[path].describe()}"]
+        lines += [path, f"    {known[path].describe()}"]
         if section == "controller":
             kinds = [kind for kind, module in CONTROLLERS.items() if field in module.Params.__dataclass_fields__]
             lines.append(f"    Controller kinds: {', '.join(kinds)}.")

@@ -23,7 +23,7 @@ import tomli_w
 from edmsim.config.blocks import BLOCKS, SystemParams, matched_control_gain_m_per_v
 from edmsim.config.presets import get_preset
 from edmsim.errors import ParameterError
-from edmsim.parameters.info import closest_path, format_value, parameter_info
+from edmsim.parameters.info import block_info, closest_path, format_value
 
 __all__ = ["load_config", "open_regular", "parse_config", "read_toml", "to_toml"]
 
@@ -46,7 +46,8 @@ def _comment(text: str) -> list[str]:
 
 
 def _field_comment(params: SystemParams, path: str) -> list[str]:
-    lines = _comment(parameter_info(path).describe())
+    section = path.partition(".")[0]
+    lines = _comment(block_info(section, type(getattr(params, section)))[path].describe())
     if path == "process.control_gain_m_per_v":
         matched = matched_control_gain_m_per_v(params)
         lines += _comment(

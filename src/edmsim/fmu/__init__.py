@@ -28,10 +28,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from edmsim.components.process.equations import reference_voltage_v
-from edmsim.config.blocks import SystemParams
+from edmsim.config.blocks import SystemParams, parameter_info
 from edmsim.engine.system import System
 from edmsim.errors import ParameterError
-from edmsim.parameters.info import parameter_info
 from edmsim.simulation.experiments import experiment_spec, system_of
 from edmsim.simulation.stepping import RunSession
 

@@ -1,9 +1,12 @@
 """The base of every parameter block: typed, frozen, validated fields whose metadata carries
-the rule (``gt``, ``ge``, ``le``, ``choices``); the controller block's base.
+the rule (``gt``, ``ge``, ``le``, ``choices``) and the field's documentation (its SI unit,
+meaning, typical range and the range's source); the controller block's base.
 
-A bad value raises :class:`~edmsim.errors.ParameterError` with one sentence naming the
-field, the value and what is allowed; a value outside its typical range warns
-(:class:`~edmsim.errors.PlausibilityWarning`, :mod:`edmsim.parameters.info`).
+A field is declared with :func:`number`, :func:`switch` or :func:`choice`, so that the
+documentation stands next to the rule; :mod:`edmsim.parameters.info` reads it from there for
+``help()``, the TOML comments, ``--explain`` and the documentation. A bad value raises
+:class:`~edmsim.errors.ParameterError` with one sentence naming the field, the value and what
+is allowed; a value outside its typical range warns (:class:`~edmsim.errors.PlausibilityWarning`).
 """
 
 from __future__ import annotations
@@ -14,28 +17,54 @@ import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import field
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar, Self, TypedDict
 
 import numpy as np
 
 from edmsim.errors import ParameterError
-from edmsim.parameters.info import block_doc, check_plausible, unknown_path
+from edmsim.parameters.info import block_doc, check_plausible, field_info, unknown_path
 
-__all__ = ["ControllerParams"]
+__all__ = ["SAMPLE_PERIOD", "ControllerParams", "NumberDoc", "choice", "controller_kind", "number", "switch"]
 
 
-def _rule(
+class NumberDoc(TypedDict):
+    """The documentation of a number field, for fields that several blocks share (``number(**doc)``)."""
+
+    unit: str
+    meaning: str
+    typical: tuple[float, float]
+    source: str
+
+
+def number(
     *,
+    unit: str,
+    meaning: str,
+    typical: tuple[float, float],
+    source: str,
     gt: float | None = None,
     ge: float | None = None,
     le: float | None = None,
-    choices: tuple[str, ...] | None = None,
-) -> dict[str, Any]:
-    return {"gt": gt, "ge": ge, "le": le, "choices": choices}
+    default: Any = dataclasses.MISSING,
+) -> Any:
+    """A number field: its rule (``gt``, ``ge``, ``le``), its SI ``unit`` as shown (``""`` for a
+    dimensionless number), its ``meaning``, its ``typical`` range in SI (inside the rule) and
+    the range's ``source`` (a kind of reference, or ``"chosen: why"``)."""
+    doc = {"unit": unit, "meaning": meaning, "typical": typical, "source": source}
+    return field(default=default, metadata={"gt": gt, "ge": ge, "le": le, "choices": None, **doc})
 
 
-def _num(*, default: Any = dataclasses.MISSING, **rule: Any) -> Any:
-    return field(default=default, metadata=_rule(**rule))
+def switch(*, default: bool, meaning: str, source: str = "a switch, on or off") -> Any:
+    """An on/off field (a ``bool``): what it switches on, and where its default comes from."""
+    return field(default=default, metadata={"unit": "", "meaning": meaning, "typical": None, "source": source})
+
+
+def choice(
+    *, choices: tuple[str, ...], meaning: str, source: str = "a choice", default: Any = dataclasses.MISSING
+) -> Any:
+    """A field that takes one of ``choices`` (strings); its ``meaning`` says what each is."""
+    return field(default=default, metadata={"choices": choices, "unit": "", "meaning": meaning, "typical": None,
+                                            "source": source})
 
 
 def _describe(meta: Mapping[str, Any]) -> str:
@@ -51,16 +80,20 @@ def _describe(meta: Mapping[str, Any]) -> str:
 
 class _Block:
     """Validation shared by all parameter blocks: types, finiteness and ranges; a value
-    outside its typical range (:mod:`edmsim.parameters.info`) warns, once per field."""
+    outside its typical range (declared with the field) warns, once per field."""
 
     section: ClassVar[str]
     __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]  # every block is a dataclass
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
-        """Append each field's meaning, unit, typical range and source to the block's docstring (``help()``)."""
+        """Append each field's meaning, unit, typical range and source (its metadata) to the block's docstring."""
         super().__init_subclass__(**kwargs)
-        fields = {name: str(kind) for name, kind in inspect.get_annotations(cls).items() if "ClassVar" not in str(kind)}
-        cls.__doc__ = inspect.cleandoc(cls.__doc__ or "") + block_doc(cls.section, fields)
+        declared = {  # the dataclass decorator has not run yet: each field is still its Field in the class body
+            name: (str(kind), getattr(vars(cls).get(name), "metadata", {}))
+            for name, kind in inspect.get_annotations(cls).items()
+            if "ClassVar" not in str(kind)
+        }
+        cls.__doc__ = inspect.cleandoc(cls.__doc__ or "") + block_doc(cls.section, declared)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -94,7 +127,9 @@ class _Block:
                 raise ParameterError(f"{name} = {value!r} is not allowed: it must be {_describe(meta)}.")
         self._check()
         for f in dataclasses.fields(self):
-            check_plausible(f"{self.section}.{f.name}", getattr(self, f.name))
+            info = field_info(f"{self.section}.{f.name}", f.metadata)
+            if info is not None:
+                check_plausible(info, getattr(self, f.name))
 
     def _check(self) -> None:
         """Cross-field checks of a block (override where needed)."""
@@ -121,3 +156,17 @@ class ControllerParams(_Block):  # not a dataclass: each kind's subclass declare
     section: ClassVar[str] = "controller"
     kind: str
     sample_period_s: float
+
+
+def controller_kind(kind: str) -> Any:
+    """The ``kind`` field of controller ``kind``'s block: the only value it takes is its own."""
+    return choice(choices=(kind,), default=kind, meaning="Controller kind; each has its own block of fields")
+
+
+SAMPLE_PERIOD: NumberDoc = {
+    "unit": "s",
+    "meaning": "Control period T_s with a zero-order hold; 0 runs the controller continuously",
+    "typical": (1e-5, 1e-2),
+    "source": "digital servo drives and CNC position loops: 10 µs to 10 ms",
+}
+"""The documentation of every controller's ``sample_period_s`` (each kind chooses its rule and default)."""

@@ -42,7 +42,7 @@ from typing import Any, Literal, cast, get_args
 import numpy as np
 import pandas as pd
 
-from edmsim.config.blocks import SystemParams, block_fields
+from edmsim.config.blocks import SystemParams, all_parameter_info, block_fields
 from edmsim.config.spec_tables import spec_base, spec_start, spec_table
 from edmsim.config.toml import read_toml
 from edmsim.errors import ParameterError, SimulationError
@@ -201,7 +201,7 @@ def _check_path(path: str) -> None:
     section, _, key = path.partition(".")
     fields = block_fields(section)
     if key not in fields:
-        match = closest_path(path)
+        match = closest_path(path, list(all_parameter_info()))
         hint = f"did you mean {match!r}?" if match else "use 'section.field', e.g. 'controller.kp_v_per_m'."
         raise ParameterError(f"parameters.{path} is unknown: {hint}")
     if section == "solver":

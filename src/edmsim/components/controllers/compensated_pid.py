@@ -40,12 +40,13 @@ steps and rejected 12 407). A sampled controller applies the static laws at its 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, slots
 from edmsim.components.controllers import pid
+from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME
 from edmsim.components.nonlinearities import (
     SAT_ABOVE,
     SAT_BELOW,
@@ -56,7 +57,7 @@ from edmsim.components.nonlinearities import (
     unit_saturation_region,
 )
 from edmsim.errors import ParameterError
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number, switch
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
@@ -70,27 +71,72 @@ class CompensatedPIDParams(ControllerParams):
     """The PID's gains (defaults: the ``lee2016`` preset's) and the compensation switches.
     The given friction and dead-zone values are used only without ``..._from_model``."""
 
-    kind: Literal["compensated_pid"] = field(default="compensated_pid", metadata=_rule(choices=("compensated_pid",)))
-    kp_v_per_m: float = _num(ge=0, default=2.0e5)
-    ki_v_per_m_s: float = _num(ge=0, default=2.0e4)
-    kd_v_s_per_m: float = _num(ge=0, default=4.0e3)
-    derivative_filter_time_s: float = _num(gt=0, default=5.0e-4)
-    sample_period_s: float = _num(ge=0, default=0.0)
-    friction_feedforward: bool = True
-    friction_from_model: bool = True
-    coulomb_torque_nm: float = _num(ge=0, default=0.0)
-    breakaway_torque_nm: float = _num(ge=0, default=0.0)
-    stribeck_velocity_rad_s: float = _num(gt=0, default=1.0)
-    friction_speed_band_rad_s: float = _num(gt=0, default=0.5)
-    friction_command_band_v: float = _num(gt=0, default=0.05)
-    dead_zone_inverse: bool = True
-    dead_zone_from_model: bool = True
-    dead_zone_half_width_v: float = _num(ge=0, default=0.0)
-    dead_zone_smoothing_v: float = _num(gt=0, default=0.01)
-    backlash_inverse: bool = True
-    backlash_from_model: bool = True
-    backlash_half_width_rad: float = _num(ge=0, default=0.0)
-    backlash_direction_band_m: float = _num(gt=0, default=1e-6)
+    kind: Literal["compensated_pid"] = controller_kind("compensated_pid")
+    kp_v_per_m: float = number(ge=0, default=2.0e5, **pid.PROPORTIONAL_GAIN)
+    ki_v_per_m_s: float = number(ge=0, default=2.0e4, **pid.INTEGRAL_GAIN)
+    kd_v_s_per_m: float = number(ge=0, default=4.0e3, **pid.DERIVATIVE_GAIN)
+    derivative_filter_time_s: float = number(gt=0, default=5.0e-4, **DERIVATIVE_FILTER_TIME)
+    sample_period_s: float = number(ge=0, default=0.0, **SAMPLE_PERIOD)
+    friction_feedforward: bool = switch(default=True, meaning="Friction feed-forward of the compensated PID on")
+    friction_from_model: bool = switch(
+        default=True,
+        meaning="Friction feed-forward uses the plant's friction block (else the controller's values)",
+    )
+    coulomb_torque_nm: float = number(
+        ge=0, default=0.0, unit="N·m", typical=(1e-5, 0.05),
+        meaning="Coulomb torque the friction feed-forward assumes (without friction_from_model)",
+        source="as friction.coulomb_torque_nm",
+    )
+    breakaway_torque_nm: float = number(
+        ge=0, default=0.0, unit="N·m", typical=(1e-5, 0.08),
+        meaning="Breakaway torque the friction feed-forward assumes (without friction_from_model)",
+        source="as friction.breakaway_torque_nm",
+    )
+    stribeck_velocity_rad_s: float = number(
+        gt=0, default=1.0, unit="rad/s", typical=(0.01, 30.0),
+        meaning="Stribeck velocity the friction feed-forward assumes (without friction_from_model)",
+        source="as friction.stribeck_velocity_rad_s",
+    )
+    friction_speed_band_rad_s: float = number(
+        gt=0, default=0.5, unit="rad/s", typical=(0.01, 10.0),
+        meaning="Motor speed above which the feed-forward follows sgn(ω), below it the PID's direction",
+        source="chosen: small against the Stribeck velocity and the no-load speed",
+    )
+    friction_command_band_v: float = number(
+        gt=0, default=0.05, unit="V", typical=(1e-3, 1.0),
+        meaning="PID command over which the feed-forward direction sat(u / band) goes from 0 to ±1",
+        source="chosen: small against the dead band and the supply",
+    )
+    dead_zone_inverse: bool = switch(default=True, meaning="Dead-zone inverse of the compensated PID on")
+    dead_zone_from_model: bool = switch(
+        default=True,
+        meaning="Dead-zone inverse uses the plant's dead-zone block (else the controller's width)",
+    )
+    dead_zone_half_width_v: float = number(
+        ge=0, default=0.0, unit="V", typical=(0.01, 2.5),
+        meaning="Dead-band half width the inverse assumes (without dead_zone_from_model)",
+        source="as dead_zone.half_width_v",
+    )
+    dead_zone_smoothing_v: float = number(
+        gt=0, default=0.01, unit="V", typical=(1e-4, 0.5),
+        meaning="Smoothing of the dead-zone inverse through zero, d sat(u / smoothing)",
+        source="chosen: small against the dead band",
+    )
+    backlash_inverse: bool = switch(default=True, meaning="Backlash inverse of the compensated PID on")
+    backlash_from_model: bool = switch(
+        default=True,
+        meaning="Backlash inverse uses the plant's backlash block (else the controller's half width)",
+    )
+    backlash_half_width_rad: float = number(
+        ge=0, default=0.0, unit="rad", typical=(1e-4, 1e-2),
+        meaning="Backlash half width the inverse assumes (without backlash_from_model)",
+        source="as backlash.half_width_rad",
+    )
+    backlash_direction_band_m: float = number(
+        gt=0, default=1e-6, unit="m", typical=(1e-8, 1e-4),
+        meaning="Error over which the backlash inverse's direction sat(e / band) goes from 0 to ±1",
+        source="chosen: below the 10-50 µm working gap",
+    )
 
     def _check(self) -> None:
         if self.breakaway_torque_nm < self.coulomb_torque_nm:

@@ -36,15 +36,15 @@ There is no integral action, as in the cited EDM controllers.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Input, Signal, State, slots
-from edmsim.components.controllers.filters import filtered_difference
+from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME, filtered_difference
 from edmsim.components.nonlinearities import saturation
 from edmsim.components.servo_drive import input_range_v
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
@@ -57,12 +57,24 @@ LABEL = "fuzzy"
 class FuzzyParams(ControllerParams):
     """Fuzzy PD gap controller (see the module docstring for the rule base)."""
 
-    kind: Literal["fuzzy"] = field(default="fuzzy", metadata=_rule(choices=("fuzzy",)))
-    error_scale_m: float = _num(gt=0, default=1.2e-4)
-    rate_scale_m_per_s: float = _num(gt=0, default=6.0e-3)
-    output_scale_v: float = _num(gt=0, default=24.0)
-    derivative_filter_time_s: float = _num(gt=0, default=5.0e-4)
-    sample_period_s: float = _num(ge=0, default=0.0)
+    kind: Literal["fuzzy"] = controller_kind("fuzzy")
+    error_scale_m: float = number(
+        gt=0, default=1.2e-4, unit="m", typical=(1e-6, 1e-3),
+        meaning="Fuzzy input scale: the error that is 'positive big'",
+        source="chosen: from a few µm to the 280 µm approach (EDM working gaps 10-50 µm)",
+    )
+    rate_scale_m_per_s: float = number(
+        gt=0, default=6.0e-3, unit="m/s", typical=(1e-4, 0.1),
+        meaning="Fuzzy input scale: the error rate that is 'positive big'",
+        source="chosen: EDM axes move at up to tens of mm/s (MODEL.md)",
+    )
+    output_scale_v: float = number(
+        gt=0, default=24.0, unit="V", typical=(1.0, 200.0),
+        meaning="Fuzzy output scale: the command of the singleton 'positive big'",
+        source="chosen: up to the amplifier limit (its typical range)",
+    )
+    derivative_filter_time_s: float = number(gt=0, default=5.0e-4, **DERIVATIVE_FILTER_TIME)
+    sample_period_s: float = number(ge=0, default=0.0, **SAMPLE_PERIOD)
 
 
 Params = FuzzyParams

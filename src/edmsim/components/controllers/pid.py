@@ -13,20 +13,43 @@ clamping).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 from edmsim.compiler.jit import jit
 from edmsim.components.base import Component, Guard, Input, Mode, State, slots
+from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME
 from edmsim.components.nonlinearities import saturation
 from edmsim.components.servo_drive import input_range_v
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, NumberDoc, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
 LABEL = "PID"
 """The controller's name in titles and tables."""
+
+_PID_TUNING = "chosen: two decades either side of the lee2016 tuning (the preset docstring says how it was tuned)"
+
+PROPORTIONAL_GAIN: NumberDoc = {
+    "unit": "V/m",
+    "meaning": "PID proportional gain K_p on the error in metres, eq. (4)",
+    "typical": (2e3, 2e7),
+    "source": _PID_TUNING,
+}
+INTEGRAL_GAIN: NumberDoc = {
+    "unit": "V/(m·s)",
+    "meaning": "PID integral gain K_i, eq. (4)",
+    "typical": (2e2, 2e6),
+    "source": _PID_TUNING,
+}
+DERIVATIVE_GAIN: NumberDoc = {
+    "unit": "V·s/m",
+    "meaning": "PID derivative gain K_d, eq. (4)",
+    "typical": (40.0, 4e5),
+    "source": _PID_TUNING,
+}
+"""The documentation of the PID's gains, which the compensated PID shares."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -39,12 +62,12 @@ class PIDParams(ControllerParams):
     the ``lee2016`` preset's gains (see its docstring for their source).
     """
 
-    kind: Literal["pid"] = field(default="pid", metadata=_rule(choices=("pid",)))
-    kp_v_per_m: float = _num(ge=0, default=2.0e5)
-    ki_v_per_m_s: float = _num(ge=0, default=2.0e4)
-    kd_v_s_per_m: float = _num(ge=0, default=4.0e3)
-    derivative_filter_time_s: float = _num(gt=0, default=5.0e-4)
-    sample_period_s: float = _num(ge=0, default=0.0)
+    kind: Literal["pid"] = controller_kind("pid")
+    kp_v_per_m: float = number(ge=0, default=2.0e5, **PROPORTIONAL_GAIN)
+    ki_v_per_m_s: float = number(ge=0, default=2.0e4, **INTEGRAL_GAIN)
+    kd_v_s_per_m: float = number(ge=0, default=4.0e3, **DERIVATIVE_GAIN)
+    derivative_filter_time_s: float = number(gt=0, default=5.0e-4, **DERIVATIVE_FILTER_TIME)
+    sample_period_s: float = number(ge=0, default=0.0, **SAMPLE_PERIOD)
 
 
 Params = PIDParams

@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import cmath
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -67,7 +67,7 @@ from edmsim.components.nonlinearities import saturation
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m
 from edmsim.components.servo_drive import input_range_v
 from edmsim.errors import ParameterError
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
@@ -82,15 +82,45 @@ class SelfTuningParams(ControllerParams):
     placement (see the module docstring). Defaults: chosen for the ``lee2016`` EDM loop
     (``benchmarks/bench_adaptive_mrr.py`` says how)."""
 
-    kind: Literal["self_tuning"] = field(default="self_tuning", metadata=_rule(choices=("self_tuning",)))
-    sample_period_s: float = _num(gt=0, default=1.0e-3)
-    closed_loop_frequency_rad_s: float = _num(gt=0, default=30.0)
-    closed_loop_damping: float = _num(gt=0, default=1.0)
-    observer_frequency_rad_s: float = _num(gt=0, default=1000.0)
-    forgetting_factor: float = _num(gt=0, le=1, default=0.99)
-    initial_covariance: float = _num(gt=0, default=10.0)
-    adaptation_band_m: float = _num(gt=0, default=5.0e-6)
-    estimate_range_factor: float = _num(gt=1, default=10.0)
+    kind: Literal["self_tuning"] = controller_kind("self_tuning")
+    sample_period_s: float = number(gt=0, default=1.0e-3, **SAMPLE_PERIOD)
+    closed_loop_frequency_rad_s: float = number(
+        gt=0, default=30.0, unit="rad/s", typical=(10.0, 2e3),
+        meaning="Self-tuning regulator: natural frequency ω_n of the placed dominant closed-loop pole pair",
+        source="chosen: around the lee2016 PID's EDM-loop bandwidth (35 ms settling), below the 1 kHz sampling",
+    )
+    closed_loop_damping: float = number(
+        gt=0, default=1.0, unit="", typical=(0.4, 2.0),
+        meaning="Self-tuning regulator: damping ratio ζ of the placed dominant pole pair",
+        source="Åström & Wittenmark, Adaptive Control (1995), ch. 3: well-damped dominant poles, ζ about 0.7-1",
+    )
+    observer_frequency_rad_s: float = number(
+        gt=0, default=1000.0, unit="rad/s", typical=(20.0, 1e4),
+        meaning="Self-tuning regulator: frequency ω_o of the double real observer pole (faster than the dominant pair)",
+        source="chosen: two to ten times the dominant frequency (Åström & Wittenmark 1995, ch. 3)",
+    )
+    forgetting_factor: float = number(
+        gt=0, le=1, default=0.99, unit="", typical=(0.95, 0.999),
+        meaning="Self-tuning regulator: RLS forgetting factor λ (memory of about 1 / (1 - λ) samples)",
+        source="Åström & Wittenmark, Adaptive Control (1995), ch. 2: 0.95-0.999",
+    )
+    initial_covariance: float = number(
+        gt=0, default=10.0, unit="", typical=(0.1, 1e4),
+        meaning="Self-tuning regulator: initial RLS covariance P_0 (times the identity, on scaled regressors); also "
+                "the bound of trace(P) / 4",
+        source="chosen: a weak prior that RLS overrides in tens of samples",
+    )
+    adaptation_band_m: float = number(
+        gt=0, default=5.0e-6, unit="m", typical=(1e-7, 1e-4),
+        meaning="Self-tuning regulator: the estimate is updated only while |error| stays below this (eq. (7) saturates "
+                "beyond: open gap, short circuit); also the scale of the error regressors",
+        source="chosen: inside the short-circuit error K_c V_ref (8 µm in lee2016)",
+    )
+    estimate_range_factor: float = number(
+        gt=1, default=10.0, unit="", typical=(2.0, 1e3),
+        meaning="Self-tuning regulator: the estimated loop gain is projected to within this factor of its drive prior",
+        source="chosen: a decade either side of the linear drive's gain",
+    )
 
     def _check(self) -> None:
         product = self.closed_loop_frequency_rad_s * self.sample_period_s

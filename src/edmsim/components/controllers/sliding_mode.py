@@ -19,12 +19,12 @@ straddles an edge.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
-from edmsim.components.controllers.filters import filtered_difference
+from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME, filtered_difference
 from edmsim.components.nonlinearities import (
     saturation,
     unit_saturation_across,
@@ -33,7 +33,7 @@ from edmsim.components.nonlinearities import (
     unit_saturation_region,
 )
 from edmsim.components.servo_drive import input_range_v
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
@@ -48,12 +48,25 @@ class SlidingModeParams(ControllerParams):
     ``lee2016`` PID inside the layer, ``lambda = Kp / Kd = 50 /s`` and ``K / phi = Kd``,
     with ``K`` the 24 V amplifier limit."""
 
-    kind: Literal["sliding_mode"] = field(default="sliding_mode", metadata=_rule(choices=("sliding_mode",)))
-    surface_slope_per_s: float = _num(gt=0, default=50.0)
-    switching_gain_v: float = _num(gt=0, default=24.0)
-    boundary_layer_m_per_s: float = _num(gt=0, default=6.0e-3)
-    derivative_filter_time_s: float = _num(gt=0, default=5.0e-4)
-    sample_period_s: float = _num(ge=0, default=0.0)
+    kind: Literal["sliding_mode"] = controller_kind("sliding_mode")
+    surface_slope_per_s: float = number(
+        gt=0, default=50.0, unit="1/s", typical=(1.0, 1e3),
+        meaning="Sliding surface slope λ of s = de/dt + λ e",
+        source="chosen: below the bandwidth the drive can follow (Slotine & Li 1991, sec. 7.2), around lee2016's "
+               "K_p/K_d",
+    )
+    switching_gain_v: float = number(
+        gt=0, default=24.0, unit="V", typical=(1.0, 200.0),
+        meaning="Sliding-mode switching gain K: the command ±K outside the boundary layer",
+        source="chosen: up to the amplifier limit (its typical range)",
+    )
+    boundary_layer_m_per_s: float = number(
+        gt=0, default=6.0e-3, unit="m/s", typical=(6e-5, 0.6),
+        meaning="Sliding-mode boundary layer φ: linear law while the sliding variable's magnitude is below φ",
+        source="chosen: two decades either side of the default, which matches lee2016's K_d inside the layer",
+    )
+    derivative_filter_time_s: float = number(gt=0, default=5.0e-4, **DERIVATIVE_FILTER_TIME)
+    sample_period_s: float = number(ge=0, default=0.0, **SAMPLE_PERIOD)
 
 
 Params = SlidingModeParams
