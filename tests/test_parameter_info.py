@@ -1,5 +1,7 @@
-"""``edmsim.parameters.info``: one entry for every field of every block, each range consistent
-with what the block allows, and the lee2016 preset inside every typical range."""
+"""Parameter documentation lives with the field: every field of every block and controller kind
+declares its unit, meaning, typical range and source next to its rule, each range consistent
+with what the rule allows, and the lee2016 preset inside every typical range; ``parameter_info``,
+``help()``, the TOML comments and ``--explain`` read it from the declarations."""
 
 from __future__ import annotations
 
@@ -8,8 +10,12 @@ import math
 import pydoc
 import tomllib
 import warnings
+from collections import Counter
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
+from typing import ClassVar, Literal
 
 import numpy as np
 import pytest
@@ -19,57 +25,77 @@ from edmsim import SystemParams, lee2016, parse_config, to_toml
 from edmsim.cli import main
 from edmsim.components.controllers import CONTROLLERS
 from edmsim.components.process.equations import gap_for_ignition_delay_m, gap_voltage_v, ignition_delay_s
-from edmsim.config.blocks import BLOCKS, matched_control_gain_m_per_v
+from edmsim.config.blocks import BLOCKS, all_parameter_info, matched_control_gain_m_per_v, parameter_info
+from edmsim.config.explain import explain
 from edmsim.errors import ParameterError, PlausibilityWarning
 from edmsim.io.provenance import check_folder, write_provenance
-from edmsim.parameters.info import ParameterInfo, all_parameter_info, format_value, parameter_info
+from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, _Block, choice, controller_kind, number, switch
+from edmsim.parameters.info import ParameterInfo, field_info, format_value
+from edmsim.parameters.units import si_unit
 from edmsim.studies.sweep import load_sweep_spec
 
 
-def _all_fields() -> dict[str, dataclasses.Field[object]]:
-    fields: dict[str, dataclasses.Field[object]] = {}
+def _all_fields() -> list[tuple[str, dataclasses.Field[object]]]:
+    """(path, field) of every field of every block and of every controller kind (a field
+    that several kinds share comes once per kind)."""
+    fields = []
     for section, cls in BLOCKS.items():
         classes = [module.Params for module in CONTROLLERS.values()] if section == "controller" else [cls]
         for block in classes:
-            fields.update({f"{section}.{f.name}": f for f in dataclasses.fields(block)})  # type: ignore[arg-type]
+            fields += [(f"{section}.{f.name}", f) for f in dataclasses.fields(block)]  # type: ignore[arg-type]
     return fields
 
 
-def test_every_field_of_every_block_and_controller_kind_has_an_entry() -> None:
-    missing = sorted(set(_all_fields()) - set(all_parameter_info()))
-    assert not missing, f"fields without an entry in parameter_info: {missing}"
+def _declared(path: str, f: dataclasses.Field[object]) -> ParameterInfo:
+    info = field_info(path, f.metadata)
+    assert info is not None, f"{path} declares no documentation: declare it with number(), switch() or choice()"
+    return info
 
 
-def test_no_entry_names_a_field_that_does_not_exist() -> None:
-    extra = sorted(set(all_parameter_info()) - set(_all_fields()))
-    assert not extra, f"entries for fields that do not exist: {extra}"
-
-
-def test_entries_are_complete_and_keyed_by_their_path() -> None:
-    for path, info in all_parameter_info().items():
-        assert isinstance(info, ParameterInfo)
-        assert info.path == path
-        assert info.meaning and info.source, path
-
-
-def test_switches_and_choices_have_no_range_and_numbers_have_one() -> None:
-    for path, f in _all_fields().items():
-        info = parameter_info(path)
-        is_choice = f.type in ("bool", bool) or f.metadata.get("choices") is not None
-        assert (info.typical is None) == is_choice, path
-
-
-def test_typical_ranges_lie_inside_what_each_block_allows() -> None:
-    for path, f in _all_fields().items():
-        typical = parameter_info(path).typical
-        if typical is None:
-            continue
-        low, high = typical
-        assert math.isfinite(low) and math.isfinite(high) and low < high, path
+def test_every_field_of_every_block_and_controller_kind_declares_unit_meaning_range_and_source() -> None:
+    """The rule: a unit (``""`` declared for a dimensionless number or a switch), a meaning, a
+    source and, for a number, a finite typical range inside its validation rule; none for a
+    switch or a choice."""
+    for path, f in _all_fields():
+        info = _declared(path, f)
+        assert info.path == path and isinstance(info.unit, str), path
+        assert info.meaning.strip() and info.source.strip(), path
         rule = f.metadata
+        if f.type in ("bool", bool) or rule.get("choices") is not None:
+            assert info.typical is None and info.unit == "", path
+            continue
+        assert info.typical is not None, f"{path} is a number without a typical range"
+        low, high = info.typical
+        assert math.isfinite(low) and math.isfinite(high) and low < high, path
         assert rule.get("gt") is None or low > rule["gt"], path
         assert rule.get("ge") is None or low >= rule["ge"], path
         assert rule.get("le") is None or high <= rule["le"], path
+
+
+def test_the_declared_unit_is_the_one_the_name_suffix_names() -> None:
+    """Where the name ends in a unit (``_ohm``, ``_m_per_v``), the declared unit is that one;
+    a name without a unit suffix declares its own (``process.breakdown_coefficient``: s/mᵇ)."""
+    for path, f in _all_fields():
+        assert si_unit(path) in ("", _declared(path, f).unit), path
+    assert parameter_info("process.breakdown_coefficient").unit == "s/mᵇ"
+
+
+def test_a_field_that_several_controller_kinds_share_means_the_same_in_each() -> None:
+    """``parameter_info("controller.kp_v_per_m")`` is one entry, so the kinds that declare
+    the same field must not disagree on what it means."""
+    declared: dict[str, set[ParameterInfo]] = {}
+    for path, f in _all_fields():
+        declared.setdefault(path, set()).add(_declared(path, f))
+    kinds = Counter(path for path, _ in _all_fields() if path.startswith("controller."))
+    shared = {path for path, count in kinds.items() if count > 1}
+    assert {"controller.kind", "controller.sample_period_s", "controller.kp_v_per_m"} <= shared
+    assert {path: infos for path, infos in declared.items() if len(infos) > 1} == {}
+
+
+def test_all_parameter_info_has_one_entry_per_field_path_in_file_order() -> None:
+    paths = list(dict.fromkeys(path for path, _ in _all_fields()))
+    assert list(all_parameter_info()) == paths
+    assert all(parameter_info(path) == info for path, info in all_parameter_info().items())
 
 
 def test_lee2016_values_lie_inside_their_typical_ranges() -> None:
@@ -112,7 +138,73 @@ def test_unknown_path_names_the_closest_valid_one() -> None:
         parameter_info("motor.armature_resistnce_ohm")
 
 
-# --- where the table is used: TOML comments, help(), --explain -------------------------------
+# --- a new block or kind is documented where it is declared ----------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class _SpringParams(_Block):
+    """A block declared only here: its documentation is in its fields, in no table."""
+
+    section: ClassVar[str] = "spring"
+    enabled: bool = switch(default=True, meaning="Torsion spring on")
+    stiffness_nm_per_rad: float = number(
+        gt=0, default=50.0, unit="N·m/rad", typical=(1.0, 1e3), meaning="Torsion spring stiffness k",
+        source="chosen: a test block",
+    )
+    law: str = choice(choices=("linear", "cubic"), default="linear", meaning="Spring law: 'linear' or 'cubic'")
+
+
+@dataclass(frozen=True, kw_only=True)
+class _GainOnlyParams(ControllerParams):
+    """A controller kind declared only here."""
+
+    kind: Literal["gain_only"] = controller_kind("gain_only")
+    gain_v_per_m: float = number(
+        ge=0, default=1e5, unit="V/m", typical=(1e3, 1e7), meaning="Proportional gain of the test kind",
+        source="chosen: a test kind",
+    )
+    sample_period_s: float = number(ge=0, default=0.0, **SAMPLE_PERIOD)
+
+
+def test_a_new_block_is_documented_by_parameter_info_help_explain_and_the_plausibility_check(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setitem(BLOCKS, "spring", _SpringParams)  # registering the block is all it takes
+    assert parameter_info("spring.stiffness_nm_per_rad") == ParameterInfo(
+        "spring.stiffness_nm_per_rad", "Torsion spring stiffness k", "N·m/rad", (1.0, 1e3), "chosen: a test block"
+    )
+    assert parameter_info("spring.enabled").describe() == "Torsion spring on: a switch, on or off."
+    assert parameter_info("spring.law").describe() == "Spring law: 'linear' or 'cubic': a choice."
+    assert (_SpringParams.__doc__ or "").endswith(
+        "Parameters\n----------\nenabled : bool\n    Torsion spring on: a switch, on or off.\n"
+        "stiffness_nm_per_rad : float, N·m/rad\n"
+        "    Torsion spring stiffness k. Typical 1 N·m/rad to 1e+03 N·m/rad; chosen: a test block.\n"
+        "law : str\n    Spring law: 'linear' or 'cubic': a choice.\n"
+    )
+    assert [line for line in explain("spring").splitlines() if not line.startswith(" ")] == [
+        "spring.enabled", "spring.stiffness_nm_per_rad", "spring.law"
+    ]
+    assert _warnings_of(lambda: _SpringParams(stiffness_nm_per_rad=5e3)) == [
+        "spring.stiffness_nm_per_rad = 5e+03 N·m/rad is outside its typical range of 1 N·m/rad to 1e+03 N·m/rad; "
+        "the run goes on."
+    ]
+
+
+def test_a_new_controller_kind_is_documented_by_parameter_info_and_explain(monkeypatch: pytest.MonkeyPatch) -> None:
+    module = ModuleType("gain_only")
+    module.Params = _GainOnlyParams  # type: ignore[attr-defined]
+    monkeypatch.setitem(CONTROLLERS, "gain_only", module)
+    info = parameter_info("controller.gain_v_per_m")
+    assert (info.meaning, info.unit, info.typical) == ("Proportional gain of the test kind", "V/m", (1e3, 1e7))
+    assert "    Controller kinds: gain_only." in explain("controller.gain_v_per_m").splitlines()
+    sample = explain("controller.sample_period_s")
+    assert "self_tuning 1 ms, gain_only 0 ms" in sample
+    monkeypatch.delitem(CONTROLLERS, "gain_only")
+    with pytest.raises(ParameterError, match=r"'controller\.gain_v_per_m' is unknown"):
+        parameter_info("controller.gain_v_per_m")
+
+
+# --- where the documentation is used: TOML comments, help(), --explain -----------------------
 
 
 def _every_kind(preset: SystemParams) -> list[SystemParams]:
