@@ -46,7 +46,6 @@ __all__ = [
 
 _SERVO_MOTORS = "small PMDC servo motor catalogues (10 W to 1 kW, 12-48 V)"
 _GEN = "EDM literature on generators (MODEL.md)"
-_PAPER6 = "the paper's eq. (6)"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -357,8 +356,8 @@ class ProcessParams(_Block):
     breakdown_coefficient: float = number(
         gt=0, unit="s/mᵇ", typical=(1.04e23, 1.04e27),
         meaning="Breakdown coefficient a of t_d = a δ^b, eq. (6), δ in m and t_d in s",
-        source=f"{_PAPER6}: two decades either side move the reference gap by a factor of 2, within the 10-50 µm "
-               "working gap",
+        source="the paper's eq. (6): two decades either side move the reference gap by a factor of 2, within the "
+               "10-50 µm working gap",
     )
     breakdown_exponent: float = number(
         gt=0, unit="", typical=(5.0, 8.0),
