@@ -179,11 +179,12 @@ def _outside_edmsim() -> int:
 
 
 def block_doc(section: str, fields: Mapping[str, tuple[str, Mapping[str, Any]]]) -> str:
-    """A numpydoc ``Parameters`` section for the fields (name -> (type, metadata)) of block ``section``."""
-    lines = ["", "", "Parameters", "----------"]
+    """A numpydoc ``Parameters`` section for the fields (name -> (type, metadata)) of block
+    ``section`` that declare their documentation; nothing if none does."""
+    lines = []
     for name, (kind, metadata) in fields.items():
         info = field_info(f"{section}.{name}", metadata)
         if info is not None:
             lines.append(f"{name} : {kind}, {info.unit}" if info.unit else f"{name} : {kind}")
             lines.append(f"    {info.describe(unit=False)}")
-    return "\n".join(lines) + "\n"
+    return "\n".join(["", "", "Parameters", "----------", *lines]) + "\n" if lines else ""
