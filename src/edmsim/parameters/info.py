@@ -75,9 +75,7 @@ class ParameterInfo:
 
 def field_info(path: str, metadata: Mapping[str, Any]) -> ParameterInfo | None:
     """The documentation a field declares in its metadata (:func:`edmsim.parameters.block.number`,
-    ``switch``, ``choice``), or None for a field that declares none.
-
-    """
+    ``switch``, ``choice``), or None for a field that declares none."""
     if "meaning" not in metadata:
         return None
     return ParameterInfo(path, metadata["meaning"], metadata["unit"], metadata["typical"], metadata["source"])
