@@ -28,11 +28,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 from edmsim.components.process.equations import reference_voltage_v
-from edmsim.config.blocks import SystemParams
+from edmsim.config.blocks import SystemParams, parameter_info
 from edmsim.engine.session import SteppingSession
 from edmsim.engine.system import System
 from edmsim.errors import ParameterError
-from edmsim.parameters.info import parameter_info
 from edmsim.simulation.experiments import experiment_spec, system_of
 
 __all__ = ["CONFIG_FILE", "FmuModel", "FmuWarning", "Variable", "export_fmu", "libpython_problem", "model_identifier"]
