@@ -40,6 +40,7 @@ from edmsim.app import (
     slider_value,
 )
 from edmsim.cli import main
+from edmsim.components.controllers import CONTROLLERS
 from edmsim.components.process.equations import reference_gap_m
 from edmsim.reporting.report import format_metric
 
@@ -358,7 +359,7 @@ def test_each_controller_kind_gets_sliders_for_its_own_parameters(page: Playgrou
     from edmsim.app import KIND_SLIDERS, kind_block
 
     kinds = {s.kind for s in KIND_SLIDERS}
-    assert kinds == {"fuzzy", "sliding_mode", "self_tuning"}
+    assert kinds == {kind for kind, m in CONTROLLERS.items() if "kp_v_per_m" not in m.Params.__dataclass_fields__}
     for kind in kinds:
         block = kind_block(preset, kind).controller
         fields = {f.name for f in dataclasses.fields(block) if f.name not in ("kind", "sample_period_s")

@@ -20,12 +20,13 @@ from hypothesis import strategies as st
 import edmsim
 from edmsim import batch
 from edmsim.components.controllers import CONTROLLERS
+from edmsim.components.process import PROCESS_MODELS
 from edmsim.solver.metrics import FLAG_METRICS
 
 COMPOSITIONS = [
     ("open-loop", "pid", "average"),
     *(("servo", kind, "average") for kind in CONTROLLERS),
-    *(("edm", kind, process) for kind in CONTROLLERS for process in ("average", "pulse")),
+    *(("edm", kind, process) for kind in CONTROLLERS for process in PROCESS_MODELS),
 ]
 """Every compiled composition a batch can run: (experiment, controller kind, process model)."""
 DURATION_FIELD = {"open-loop": "open_loop_duration_s", "servo": "servo_duration_s", "edm": "edm_duration_s"}

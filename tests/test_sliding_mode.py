@@ -13,6 +13,7 @@ from _support import equivalent_damping_nm_s, equivalent_inertia_kg_m2, screw_ra
 from scipy import signal
 
 from edmsim import ParameterError, SystemParams, simulate
+from edmsim.components.controllers import CONTROLLERS
 
 SMC = {"controller.kind": "sliding_mode"}
 
@@ -83,9 +84,6 @@ def test_bad_sliding_mode_block_is_refused_naming_the_field(preset: SystemParams
 
 
 def test_an_unknown_controller_kind_lists_the_kinds(preset: SystemParams) -> None:
-    message = (
-        "controller.kind = 'fuzzy_pd' is not allowed: "
-        "choose one of 'pid', 'sliding_mode', 'compensated_pid', 'fuzzy', 'self_tuning'."
-    )
+    message = f"controller.kind = 'fuzzy_pd' is not allowed: choose one of {', '.join(map(repr, CONTROLLERS))}."
     with pytest.raises(ParameterError, match=re.escape(message)):
         preset.with_values({"controller.kind": "fuzzy_pd"})

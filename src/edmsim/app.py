@@ -58,8 +58,6 @@ __all__ = [
 ]
 
 MODELS: tuple[Model, ...] = ("linear", "nonlinear")
-CONTROLLER_KINDS = tuple(CONTROLLERS)
-_PID_KINDS = ("pid", "compensated_pid")
 
 
 @dataclass(frozen=True)
@@ -107,6 +105,13 @@ SLIDERS = (
 )
 """The playground's sliders, in page order (ranges in display units)."""
 
+_PID_KINDS = tuple(
+    kind for kind, module in CONTROLLERS.items()
+    if all(s.path.removeprefix("controller.") in module.Params.__dataclass_fields__
+           for s in SLIDERS if s.path.startswith("controller."))
+)
+"""The controller kinds whose block has the PID gains of :data:`SLIDERS` (the others get sliders of their own)."""
+
 
 def kind_block(base: SystemParams, kind: str) -> SystemParams:
     """``base`` with controller ``kind`` (that kind's default block unless ``base`` has it)."""
@@ -134,7 +139,7 @@ def _kind_sliders(kind: str) -> tuple[Slider, ...]:
     return tuple(sliders)
 
 
-KIND_SLIDERS = tuple(s for kind in CONTROLLER_KINDS if kind not in _PID_KINDS for s in _kind_sliders(kind))
+KIND_SLIDERS = tuple(s for kind in CONTROLLERS if kind not in _PID_KINDS for s in _kind_sliders(kind))
 """The sliders of each non-PID controller kind's own parameters (fuzzy scales, the sliding
 surface, the self-tuning regulator's design), generated from its parameter block; the page
 shows those of the chosen kind."""
@@ -298,7 +303,7 @@ class Playground:
                                             css_classes=["choice-experiment"])
         self.models = pn.widgets.CheckButtonGroup(label="models", options=list(MODELS), value=list(MODELS),
                                                   css_classes=["choice-models"])
-        self.kind = pn.widgets.Select(label="controller kind", options=list(CONTROLLER_KINDS),
+        self.kind = pn.widgets.Select(label="controller kind", options=list(CONTROLLERS),
                                       value=self.base.controller.kind, css_classes=["choice-kind"])
         self.message = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["message"],
                                      sizing_mode="stretch_width")
@@ -455,7 +460,7 @@ def warm(base: SystemParams | None = None) -> None:
     """Compile, or load from the disk cache, the kernel of every experiment with every
     controller kind, so that no change in the page waits for numba."""
     params = base or get_preset("lee2016")
-    for kind in CONTROLLER_KINDS:
+    for kind in CONTROLLERS:
         variant = params if params.controller.kind == kind else params.with_values({"controller.kind": kind})
         for experiment in EXPERIMENTS:
             simulate(variant.with_values({"solver.output_interval_s": 1e-3, "experiment.open_loop_duration_s": 1e-3,

@@ -20,6 +20,7 @@ import numpy as np
 
 from edmsim.compiler.cache_folder import CacheWarning
 from edmsim.components.controllers import CONTROLLERS, controller_label
+from edmsim.components.process import PROCESS_MODELS
 from edmsim.config.blocks import SolverParams, SystemParams
 from edmsim.config.explain import explain
 from edmsim.config.presets import PRESETS, get_preset
@@ -590,7 +591,7 @@ def _pulse_params(system: SystemParams, process: str) -> SystemParams:
 @main.command()
 @_source_options
 @click.option("--depth", type=float, required=True, metavar="METRES", help="Target depth below the starting surface.")
-@click.option("--process", type=click.Choice(["pulse", "average"]), default="pulse", show_default=True,
+@click.option("--process", type=click.Choice(list(PROCESS_MODELS)), default="pulse", show_default=True,
               help="EDM process model (process.model).")
 @click.option("--max-time", type=float, default=3600.0, show_default=True, metavar="SECONDS",
               help="Longest simulated time before the run gives up.")

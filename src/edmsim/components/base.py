@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any, overload
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
-__all__ = ["State", "Mode", "Guard", "Signal", "Input", "Component", "slots"]
+__all__ = ["State", "Mode", "Guard", "Signal", "Input", "Component", "registry", "slots"]
 
 
 @dataclass(frozen=True)
@@ -169,3 +169,23 @@ def slots(declared: Sequence[Any], *names: str) -> tuple[int, ...] | int:
         raise ValueError(f"{missing} are not declared; declared: {order}.")
     indices = tuple(order.index(n) for n in names)
     return indices[0] if len(indices) == 1 else indices
+
+
+def registry(*modules: ModuleType) -> dict[str, ModuleType]:
+    """The modules of one family of plug-ins (controller kinds, process models) by the name
+    each declares as its ``KIND``, in the order given: the one list that the configuration,
+    the CLI, the app, the docs and the tests read.
+
+    >>> from edmsim.components.process import average, pulse
+    >>> list(registry(average, pulse))
+    ['average', 'pulse']
+    """
+    found: dict[str, ModuleType] = {}
+    for module in modules:
+        kind = getattr(module, "KIND", None)
+        if not isinstance(kind, str) or not kind:
+            raise ValueError(f"module {module.__name__!r} declares no KIND (its name in the registry).")
+        if kind in found:
+            raise ValueError(f"modules {found[kind].__name__!r} and {module.__name__!r} both declare KIND = {kind!r}.")
+        found[kind] = module
+    return found

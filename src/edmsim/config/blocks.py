@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
 from edmsim.compiler.jit import python_function
+from edmsim.components.process import PROCESS_MODELS
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m, gap_voltage_v
 from edmsim.errors import ParameterError
 from edmsim.parameters.block import ControllerParams, _Block, _num, _rule
@@ -191,7 +192,7 @@ class ProcessParams(_Block):
     sparking_frequency: Literal["ignition_delay", "fixed"] = field(
         metadata=_rule(choices=("ignition_delay", "fixed"))
     )
-    model: Literal["average", "pulse"] = field(default="average", metadata=_rule(choices=("average", "pulse")))
+    model: str = field(default="average", metadata=_rule(choices=tuple(PROCESS_MODELS)))
     wear_ratio: float = _num(ge=0, le=10, default=0.0)
 
     def _check(self) -> None:

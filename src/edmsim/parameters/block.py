@@ -38,6 +38,11 @@ def _num(*, default: Any = dataclasses.MISSING, **rule: Any) -> Any:
     return field(default=default, metadata=_rule(**rule))
 
 
+def _kind(kind: str) -> Any:
+    """The ``kind`` field of a controller kind's block: ``kind`` by default and the only value allowed."""
+    return field(default=kind, metadata=_rule(choices=(kind,)))
+
+
 def _describe(meta: Mapping[str, Any]) -> str:
     parts = []
     if meta.get("gt") is not None:

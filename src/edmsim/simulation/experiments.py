@@ -16,7 +16,7 @@ from typing import Literal
 from edmsim.components import gap_sensor, position_reference, servo_drive, servo_motions, voltage_step
 from edmsim.components.base import Component
 from edmsim.components.controllers import CONTROLLERS, controller_label
-from edmsim.components.process import average, pulse
+from edmsim.components.process import PROCESS_MODELS
 from edmsim.components.process.equations import reference_gap_m
 from edmsim.config.blocks import SolverParams, SystemParams
 from edmsim.engine.system import System
@@ -31,8 +31,6 @@ __all__ = [
 ]
 
 Model = Literal["linear", "nonlinear"]
-PROCESSES: dict[str, Component] = {"average": average.COMPONENT, "pulse": pulse.COMPONENT}
-"""The EDM process components, by ``process.model``."""
 
 _MOTION_COLUMNS = (
     "time_s",
@@ -121,7 +119,7 @@ class Experiment:
         if self.closed_loop:
             parts.append(CONTROLLERS[controller].COMPONENT)
         if self.has_workpiece:
-            parts.append(PROCESSES[process])
+            parts.append(PROCESS_MODELS[process].COMPONENT)
             if motions:
                 parts[1] = servo_motions.SENSOR_COMPONENT
                 parts.append(servo_motions.COMPONENT)

@@ -15,7 +15,7 @@ from functools import cache
 import numpy as np
 
 from edmsim.components import external_command, gap_sensor, servo_drive
-from edmsim.components.process import average
+from edmsim.components.process import PROCESS_MODELS
 from edmsim.config.blocks import SystemParams
 from edmsim.engine.system import System
 from edmsim.errors import ParameterError, SimulationError
@@ -25,18 +25,24 @@ from edmsim.solver import status as S
 __all__ = ["RunSession", "Stepper", "stepping_system"]
 
 
-def stepping_system(experiment: str) -> System:
-    """The system a :class:`Stepper` advances: ``servo`` (no workpiece) or ``edm``."""
+def stepping_system(experiment: str, process: str = "average") -> System:
+    """The system a :class:`Stepper` advances: ``servo`` (no workpiece) or ``edm``, there
+    with the EDM process model ``process`` (one of :data:`~edmsim.components.process.PROCESS_MODELS`)."""
     if not isinstance(experiment, str) or experiment not in ("servo", "edm"):
         raise ParameterError(f"experiment = {experiment!r} is not allowed for stepping: choose 'servo' or 'edm'.")
-    return _stepping_system(experiment)
+    if not isinstance(process, str) or process not in PROCESS_MODELS:
+        raise ParameterError(
+            f"process = {process!r} is not allowed for stepping: choose one of {', '.join(map(repr, PROCESS_MODELS))}."
+        )
+    return _stepping_system(experiment, process)
 
 
 @cache
-def _stepping_system(experiment: str) -> System:
+def _stepping_system(experiment: str, process: str) -> System:
     if experiment == "servo":
         return System([servo_drive.COMPONENT, external_command.COMPONENT])
-    return System([servo_drive.COMPONENT, external_command.COMPONENT, average.COMPONENT, gap_sensor.COMPONENT])
+    return System([servo_drive.COMPONENT, external_command.COMPONENT, PROCESS_MODELS[process].COMPONENT,
+                   gap_sensor.COMPONENT])
 
 
 def _check_params(params: object) -> SystemParams:

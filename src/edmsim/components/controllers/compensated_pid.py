@@ -40,8 +40,8 @@ steps and rejected 12 407). A sampled controller applies the static laws at its 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, slots
@@ -56,11 +56,13 @@ from edmsim.components.nonlinearities import (
     unit_saturation_region,
 )
 from edmsim.errors import ParameterError
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import ControllerParams, _kind, _num
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "compensated_pid"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "compensated PID"
 """The controller's name in titles and tables."""
 
@@ -70,7 +72,7 @@ class CompensatedPIDParams(ControllerParams):
     """The PID's gains (defaults: the ``lee2016`` preset's) and the compensation switches.
     The given friction and dead-zone values are used only without ``..._from_model``."""
 
-    kind: Literal["compensated_pid"] = field(default="compensated_pid", metadata=_rule(choices=("compensated_pid",)))
+    kind: str = _kind(KIND)
     kp_v_per_m: float = _num(ge=0, default=2.0e5)
     ki_v_per_m_s: float = _num(ge=0, default=2.0e4)
     kd_v_s_per_m: float = _num(ge=0, default=4.0e3)

@@ -36,19 +36,21 @@ There is no integral action, as in the cited EDM controllers.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Input, Signal, State, slots
 from edmsim.components.controllers.filters import filtered_difference
 from edmsim.components.nonlinearities import saturation
 from edmsim.components.servo_drive import input_range_v
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import ControllerParams, _kind, _num
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "fuzzy"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "fuzzy"
 """The controller's name in titles and tables."""
 
@@ -57,7 +59,7 @@ LABEL = "fuzzy"
 class FuzzyParams(ControllerParams):
     """Fuzzy PD gap controller (see the module docstring for the rule base)."""
 
-    kind: Literal["fuzzy"] = field(default="fuzzy", metadata=_rule(choices=("fuzzy",)))
+    kind: str = _kind(KIND)
     error_scale_m: float = _num(gt=0, default=1.2e-4)
     rate_scale_m_per_s: float = _num(gt=0, default=6.0e-3)
     output_scale_v: float = _num(gt=0, default=24.0)

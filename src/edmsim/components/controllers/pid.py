@@ -13,18 +13,20 @@ clamping).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 from edmsim.compiler.jit import jit
 from edmsim.components.base import Component, Guard, Input, Mode, State, slots
 from edmsim.components.nonlinearities import saturation
 from edmsim.components.servo_drive import input_range_v
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import ControllerParams, _kind, _num
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "pid"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "PID"
 """The controller's name in titles and tables."""
 
@@ -39,7 +41,7 @@ class PIDParams(ControllerParams):
     the ``lee2016`` preset's gains (see its docstring for their source).
     """
 
-    kind: Literal["pid"] = field(default="pid", metadata=_rule(choices=("pid",)))
+    kind: str = _kind(KIND)
     kp_v_per_m: float = _num(ge=0, default=2.0e5)
     ki_v_per_m_s: float = _num(ge=0, default=2.0e4)
     kd_v_s_per_m: float = _num(ge=0, default=4.0e3)

@@ -56,8 +56,8 @@ from __future__ import annotations
 
 import cmath
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -67,11 +67,13 @@ from edmsim.components.nonlinearities import saturation
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m
 from edmsim.components.servo_drive import input_range_v
 from edmsim.errors import ParameterError
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import ControllerParams, _kind, _num
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "self_tuning"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "self-tuning regulator"
 """The controller's name in titles and tables."""
 
@@ -82,7 +84,7 @@ class SelfTuningParams(ControllerParams):
     placement (see the module docstring). Defaults: chosen for the ``lee2016`` EDM loop
     (``benchmarks/bench_adaptive_mrr.py`` says how)."""
 
-    kind: Literal["self_tuning"] = field(default="self_tuning", metadata=_rule(choices=("self_tuning",)))
+    kind: str = _kind(KIND)
     sample_period_s: float = _num(gt=0, default=1.0e-3)
     closed_loop_frequency_rad_s: float = _num(gt=0, default=30.0)
     closed_loop_damping: float = _num(gt=0, default=1.0)

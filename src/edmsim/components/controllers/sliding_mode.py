@@ -19,8 +19,8 @@ straddles an edge.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
@@ -33,11 +33,13 @@ from edmsim.components.nonlinearities import (
     unit_saturation_region,
 )
 from edmsim.components.servo_drive import input_range_v
-from edmsim.parameters.block import ControllerParams, _num, _rule
+from edmsim.parameters.block import ControllerParams, _kind, _num
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "sliding_mode"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "sliding-mode"
 """The controller's name in titles and tables."""
 
@@ -48,7 +50,7 @@ class SlidingModeParams(ControllerParams):
     ``lee2016`` PID inside the layer, ``lambda = Kp / Kd = 50 /s`` and ``K / phi = Kd``,
     with ``K`` the 24 V amplifier limit."""
 
-    kind: Literal["sliding_mode"] = field(default="sliding_mode", metadata=_rule(choices=("sliding_mode",)))
+    kind: str = _kind(KIND)
     surface_slope_per_s: float = _num(gt=0, default=50.0)
     switching_gain_v: float = _num(gt=0, default=24.0)
     boundary_layer_m_per_s: float = _num(gt=0, default=6.0e-3)

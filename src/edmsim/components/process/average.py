@@ -26,6 +26,9 @@ from edmsim.components.process.equations import (
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "average"
+"""The process model's ``process.model``: its name in the registry and in parameter files."""
+
 PARAMS = (
     "open_circuit_voltage_v", "arc_voltage_v", "short_circuit_voltage_v", "gap_current_a", "pulse_on_time_s",
     "pulse_off_time_s", "removal_constant", "material_factor_m3_per_j", "electrode_area_m2", "breakdown_coefficient",

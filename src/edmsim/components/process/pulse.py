@@ -71,6 +71,9 @@ LOG_FIELDS = ("start_s", "ignition_delay_s", "state", "crater_m3", "end_s", "gap
 L_START, L_DELAY, L_STATE, L_CRATER, L_END, L_GAP, L_MEAN = range(len(LOG_FIELDS))
 N_LOG = len(LOG_FIELDS)
 
+KIND = "pulse"
+"""The process model's ``process.model``: its name in the registry and in parameter files."""
+
 PARAMS = (
     "open_circuit_voltage_v", "arc_voltage_v", "short_circuit_voltage_v", "gap_current_a", "pulse_on_time_s",
     "pulse_off_time_s", "removal_constant", "material_factor_m3_per_j", "electrode_area_m2", "breakdown_coefficient",
