@@ -18,7 +18,9 @@ TOUCH = Component(
     module=__name__,
     description="A probe on a harmonic path against a stop.",
     params=("amplitude_m", "angular_frequency_rad_s", "stop_m"),
-    pack=lambda params: (AMPLITUDE_M, ANGULAR_FREQUENCY_RAD_S, STOP_M),
+    pack=lambda params: {
+        "amplitude_m": AMPLITUDE_M, "angular_frequency_rad_s": ANGULAR_FREQUENCY_RAD_S, "stop_m": STOP_M,
+    },
     states=(State("position_m", "position"), State("velocity_m_s", "velocity")),
     modes=(Mode("touching", ("free", "touching")),),
     guards=(Guard("stop", "distance to the stop, or into it while touching"),),

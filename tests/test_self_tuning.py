@@ -32,7 +32,7 @@ def test_rls_converges_to_the_gain_and_drift_of_a_known_gap_model(
     """Fed ``e = g (z - w) + noise`` with ``w`` eroding at a constant rate and ``z`` random
     around the working gap, the update function's estimate reaches ``(g, -g dw)`` (noise-free:
     to rounding, once the prior's weight ``lambda^n`` has gone)."""
-    p = np.array(st.pack(params.with_values({"controller.forgetting_factor": forgetting})), dtype=float)
+    p = np.array(st.COMPONENT.packed(params.with_values({"controller.forgetting_factor": forgetting})))
     rng = np.random.default_rng(3)
     dw = -2e-9  # workpiece recession per period (2 nm, 4 µm/s)
     w, z = 0.0, 0.0
@@ -50,7 +50,7 @@ def test_rls_converges_to_the_gain_and_drift_of_a_known_gap_model(
 
 
 def test_the_gain_estimate_is_projected_into_its_range(params: SystemParams) -> None:
-    p = np.array(st.pack(params), dtype=float)
+    p = np.array(st.COMPONENT.packed(params))
     c = _memory(p, 0.0, 0.0)
     estimates = []
     for k in range(1, 500):  # a gain 50 times the prior: held at the projection bound, 10 times
@@ -84,7 +84,7 @@ def test_pole_placement_puts_the_closed_loop_poles_where_they_were_placed(
 def test_the_update_law_realises_the_placed_poles_on_the_linear_drive(params: SystemParams) -> None:
     """Closing the loop over the drive's own discrete model ``A z = q^-1 B u`` with the gap
     ``e = g0 z`` (the prior, so the estimate stays put), the error obeys ``A_c e = 0``."""
-    p = np.array(st.pack(params), dtype=float)
+    p = np.array(st.COMPONENT.packed(params))
     pole, b1, b2, g0 = p[st.POLE], p[st.BM1], p[st.BM2], p[st.G0]
     a_c = np.array([1.0, p[st.AC1], p[st.AC2], p[st.AC3], p[st.AC4]])
     z = [2e-6 / g0] * 2  # at rest, 2 µm of error: inside the band, far from the command limit

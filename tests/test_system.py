@@ -5,7 +5,9 @@ system that has nothing to do with EDM to its analytic answer."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 import subprocess
 import sys
 import textwrap
@@ -19,6 +21,8 @@ import pytest
 
 from edmsim import lee2016
 from edmsim.components.base import Component, Input, State, slots
+from edmsim.components.controllers import CONTROLLERS, pid
+from edmsim.components.process import PROCESS_MODELS
 from edmsim.engine.system import System, WiringError
 from edmsim.simulation.experiments import EXPERIMENTS, system_for
 
@@ -40,6 +44,41 @@ def test_layout_is_the_concatenation_of_the_declarations(experiment: str) -> Non
         for part, size in sizes.items():
             assert getattr(s, part) == (ends[part], ends[part] + size), (c.name, part)
             ends[part] += size
+
+
+@pytest.mark.parametrize("experiment", list(EXPERIMENTS))
+def test_every_component_packs_its_declared_params_by_name(experiment: str) -> None:
+    """Each kind and model, with the servo motions: every pack gives exactly its component's
+    declared names, in order (else :meth:`Component.packed` raises)."""
+    preset = lee2016().with_values({"motions.jump_enabled": True})
+    for kind in CONTROLLERS:
+        params = preset if kind == preset.controller.kind else preset.with_values({"controller.kind": kind})
+        for process in PROCESS_MODELS:
+            for component in EXPERIMENTS[experiment].components(kind, process, motions=True):
+                assert tuple(component.pack(params)) == component.params
+                assert len(component.packed(params)) == len(component.params)
+
+
+@pytest.mark.parametrize(("changed", "message"), [
+    (lambda v: {"ki_v_per_m_s": v["ki_v_per_m_s"], "kp_v_per_m": v["kp_v_per_m"],
+                **{k: x for k, x in v.items() if k not in ("kp_v_per_m", "ki_v_per_m_s")}},
+     "component 'pid': its pack gives 'ki_v_per_m_s' in slot 0, where its params declare 'kp_v_per_m': give the "
+     "values in the declared order."),
+    (lambda v: {k: x for k, x in v.items() if k != "kd_v_s_per_m"},
+     "component 'pid': its pack gives no value for its param 'kd_v_s_per_m'."),
+    (lambda v: {**v, "kd_filter_s": 1e-3},
+     "component 'pid': its pack gives 'kd_filter_s', which is not among its params"),
+], ids=["two swapped", "one missing", "one extra"])
+def test_a_pack_with_swapped_missing_or_extra_names_is_refused_naming_the_component_and_the_field(
+    changed, message: str
+) -> None:
+    """Two values swapped by name, a missing or an extra name: the run is refused before it
+    starts, in one sentence, where a check of the length alone let a swap run."""
+    wrong = dataclasses.replace(pid.COMPONENT, pack=lambda params: changed(pid.pack(params)))
+    with pytest.raises(ValueError, match="^" + re.escape(message)):
+        wrong.packed(lee2016())
+    with pytest.raises(ValueError, match=re.escape(message)):
+        System([c if c is not pid.COMPONENT else wrong for c in system_for("servo").components]).pack(lee2016())
 
 
 def _state_in_motion(experiment: str):

@@ -29,7 +29,7 @@ signals, ``outputs`` with output wires); ``start`` and ``initialise`` are option
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, overload
@@ -92,13 +92,16 @@ class Input:
 
 @dataclass(frozen=True)
 class Component:
-    """The declaration of one component (see the module docstring for its functions)."""
+    """The declaration of one component (see the module docstring for its functions).
+
+    ``pack(params)`` gives the component's parameter slots by name, ``{name: value}``, with
+    the names of ``params`` in their order; :meth:`packed` refuses any other names or order."""
 
     name: str
     module: str
     description: str
     params: tuple[str, ...] = ()
-    pack: Callable[[SystemParams], Sequence[float]] = field(default=lambda params: (), repr=False)
+    pack: Callable[[SystemParams], Mapping[str, float]] = field(default=lambda params: {}, repr=False)
     states: tuple[State, ...] = ()
     modes: tuple[Mode, ...] = ()
     guards: tuple[Guard, ...] = ()
@@ -145,11 +148,26 @@ class Component:
         return tuple(needed)
 
     def packed(self, params: SystemParams) -> list[float]:
-        """The component's parameter slots for ``params``, checked against ``self.params``."""
-        values = [float(v) for v in self.pack(params)]
-        if len(values) != len(self.params):
-            raise ValueError(f"component {self.name!r}: pack gave {len(values)} values for {len(self.params)} params.")
-        return values
+        """The component's parameter slots for ``params``: the values its ``pack`` gives by
+        name, checked name by name against ``self.params`` (the same names, in the same order)."""
+        values = self.pack(params)
+        names = tuple(values)
+        if names != self.params:
+            raise ValueError(_pack_mismatch(self.name, names, self.params))
+        return [float(v) for v in values.values()]
+
+
+def _pack_mismatch(component: str, names: tuple[str, ...], declared: tuple[str, ...]) -> str:
+    """The one sentence saying how a component's pack (``names``) departs from its ``params``."""
+    missing = [n for n in declared if n not in names]
+    if missing:
+        return f"component {component!r}: its pack gives no value for its param {missing[0]!r}."
+    extra = [n for n in names if n not in declared]
+    if extra:
+        return f"component {component!r}: its pack gives {extra[0]!r}, which is not among its params {list(declared)}."
+    slot, name = next((i, n) for i, n in enumerate(names) if n != declared[i])
+    return (f"component {component!r}: its pack gives {name!r} in slot {slot}, where its params declare "
+            f"{declared[slot]!r}: give the values in the declared order.")
 
 
 @overload

@@ -12,8 +12,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
 
-def pack(params: SystemParams) -> tuple[float]:
-    return (0.0,)
+def pack(params: SystemParams) -> dict[str, float]:
+    return {"command_v": 0.0}
 
 
 COMPONENT = Component(

@@ -21,9 +21,12 @@ SIGNALS = (
 )
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     pr = params.process
-    return (pr.voltage_filter_time_s, pr.control_gain_m_per_v, reference_voltage_v(params))
+    return {
+        "voltage_filter_time_s": pr.voltage_filter_time_s, "control_gain_m_per_v": pr.control_gain_m_per_v,
+        "reference_voltage_v": reference_voltage_v(params),
+    }
 
 
 COMPONENT = Component(

@@ -11,8 +11,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
 
-def pack(params: SystemParams) -> tuple[float]:
-    return (params.experiment.servo_target_position_m,)
+def pack(params: SystemParams) -> dict[str, float]:
+    return {"servo_target_position_m": params.experiment.servo_target_position_m}
 
 
 COMPONENT = Component(

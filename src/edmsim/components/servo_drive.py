@@ -164,22 +164,40 @@ def input_range_v(params: SystemParams) -> float:
     return params.saturation.voltage_limit_v + (dz.half_width_v if dz.enabled else 0.0)
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     """Parameter slots (switched-off blocks packed as off; breakaway = Coulomb without stiction)."""
     m, fr, dz, sat = params.motor, params.friction, params.dead_zone, params.saturation
     bl, dt = params.backlash, params.drivetrain
-    coulomb = fr.coulomb_torque_nm if fr.enabled else 0.0
-    breakaway = (fr.breakaway_torque_nm if fr.stiction_enabled else fr.coulomb_torque_nm) if fr.enabled else 0.0
-    return (
-        m.armature_resistance_ohm, m.armature_inductance_h, m.torque_constant_nm_per_a, m.back_emf_constant_v_s_per_rad,
-        m.rotor_inertia_kg_m2, m.viscous_friction_nm_s_per_rad,
-        coulomb, breakaway, float(fr.stiction_enabled and fr.stribeck_enabled), fr.stribeck_velocity_rad_s,
-        float(dz.enabled), dz.half_width_v, float(sat.enabled), sat.voltage_limit_v,
-        float(bl.enabled), bl.half_width_rad, bl.contact_stiffness_nm_per_rad, bl.contact_damping_nm_s_per_rad,
-        dt.gear_ratio, dt.screw_inertia_kg_m2, dt.screw_viscous_friction_nm_s_per_rad, dt.lead_m / (2.0 * math.pi),
-        dt.ram_mass_kg, dt.ram_mass_kg * dt.gravity_acceleration_m_s2 * dt.lead_m / (2.0 * math.pi),
-        dt.guideway_friction_n * dt.lead_m / (2.0 * math.pi), params.experiment.initial_electrode_position_m,
-    )
+    return {
+        "armature_resistance_ohm": m.armature_resistance_ohm,
+        "armature_inductance_h": m.armature_inductance_h,
+        "torque_constant_nm_per_a": m.torque_constant_nm_per_a,
+        "back_emf_constant_v_s_per_rad": m.back_emf_constant_v_s_per_rad,
+        "rotor_inertia_kg_m2": m.rotor_inertia_kg_m2,
+        "viscous_friction_nm_s_per_rad": m.viscous_friction_nm_s_per_rad,
+        "coulomb_torque_nm": fr.coulomb_torque_nm if fr.enabled else 0.0,
+        "breakaway_torque_nm": (
+            (fr.breakaway_torque_nm if fr.stiction_enabled else fr.coulomb_torque_nm) if fr.enabled else 0.0
+        ),
+        "stribeck_on": float(fr.stiction_enabled and fr.stribeck_enabled),
+        "stribeck_velocity_rad_s": fr.stribeck_velocity_rad_s,
+        "dead_zone_on": float(dz.enabled),
+        "dead_zone_half_width_v": dz.half_width_v,
+        "saturation_on": float(sat.enabled),
+        "voltage_limit_v": sat.voltage_limit_v,
+        "backlash_on": float(bl.enabled),
+        "backlash_half_width_rad": bl.half_width_rad,
+        "contact_stiffness_nm_per_rad": bl.contact_stiffness_nm_per_rad,
+        "contact_damping_nm_s_per_rad": bl.contact_damping_nm_s_per_rad,
+        "gear_ratio": dt.gear_ratio,
+        "screw_inertia_kg_m2": dt.screw_inertia_kg_m2,
+        "screw_viscous_friction_nm_s_per_rad": dt.screw_viscous_friction_nm_s_per_rad,
+        "screw_radius_m": dt.lead_m / (2.0 * math.pi),
+        "ram_mass_kg": dt.ram_mass_kg,
+        "gravity_torque_nm": dt.ram_mass_kg * dt.gravity_acceleration_m_s2 * dt.lead_m / (2.0 * math.pi),
+        "guideway_torque_nm": dt.guideway_friction_n * dt.lead_m / (2.0 * math.pi),
+        "initial_electrode_position_m": params.experiment.initial_electrode_position_m,
+    }
 
 
 COMPONENT = Component(

@@ -41,12 +41,15 @@ SIGNALS = (
 )
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     """The motion slots; the motions are checked once per pulse window."""
     mo = params.motions
-    return (float(mo.jump_enabled), mo.jump_height_m, mo.jump_period_s, mo.jump_speed_m_s,
-            float(mo.short_retract_enabled), mo.short_retract_height_m, mo.short_retract_fraction,
-            params.pulse.window_s)
+    return {
+        "jump_on": float(mo.jump_enabled), "jump_height_m": mo.jump_height_m, "jump_period_s": mo.jump_period_s,
+        "speed_m_s": mo.jump_speed_m_s, "retract_on": float(mo.short_retract_enabled),
+        "retract_height_m": mo.short_retract_height_m, "retract_fraction": mo.short_retract_fraction,
+        "check_period_s": params.pulse.window_s,
+    }
 
 
 SENSOR_COMPONENT = dataclasses.replace(gap_sensor.COMPONENT, outputs=("sensor_error_m",))

@@ -11,8 +11,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
 
-def pack(params: SystemParams) -> tuple[float]:
-    return (params.experiment.open_loop_voltage_v,)
+def pack(params: SystemParams) -> dict[str, float]:
+    return {"open_loop_voltage_v": params.experiment.open_loop_voltage_v}
 
 
 COMPONENT = Component(

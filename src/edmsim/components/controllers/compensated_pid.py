@@ -135,7 +135,7 @@ GUARDS = (
 G_BL, G_FS, G_FC, G_DZ = slots(GUARDS, "backlash_direction", "friction_speed", "friction_command", "dead_zone_inverse")
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     c, fr, dz, m = params.controller, params.friction, params.dead_zone, params.motor
     assert isinstance(c, CompensatedPIDParams)
     if c.friction_from_model:  # what the plant has (nothing when its friction is off)
@@ -148,13 +148,23 @@ def pack(params: SystemParams) -> tuple[float, ...]:
     width = (dz.half_width_v if dz.enabled else 0.0) if c.dead_zone_from_model else c.dead_zone_half_width_v
     bl = params.backlash
     gap = (bl.half_width_rad if bl.enabled else 0.0) if c.backlash_from_model else c.backlash_half_width_rad
-    return (
-        *pid.pack_gains(c, params),
-        float(c.friction_feedforward and on), m.armature_resistance_ohm / m.torque_constant_nm_per_a, tc, ts,
-        ws, c.friction_speed_band_rad_s, c.friction_command_band_v, float(c.dead_zone_inverse), width,
-        c.dead_zone_smoothing_v, float(c.backlash_inverse), gap, params.drivetrain.lead_m / (2.0 * math.pi),
-        c.backlash_direction_band_m,
-    )
+    return {
+        **pid.pack_gains(c, params),
+        "friction_on": float(c.friction_feedforward and on),
+        "resistance_over_kt_ohm_a_per_nm": m.armature_resistance_ohm / m.torque_constant_nm_per_a,
+        "coulomb_nm": tc,
+        "breakaway_nm": ts,
+        "stribeck_rad_s": ws,
+        "speed_band_rad_s": c.friction_speed_band_rad_s,
+        "command_band_v": c.friction_command_band_v,
+        "dead_zone_on": float(c.dead_zone_inverse),
+        "dead_zone_v": width,
+        "dead_zone_smoothing_v": c.dead_zone_smoothing_v,
+        "backlash_on": float(c.backlash_inverse),
+        "backlash_half_width_rad": gap,
+        "screw_radius_m": params.drivetrain.lead_m / (2.0 * math.pi),
+        "direction_band_m": c.backlash_direction_band_m,
+    }
 
 
 COMPONENT = Component(

@@ -79,11 +79,18 @@ C_NEXT, C_U, C_DER, C_EPREV = slots(MEMORY, *MEMORY)
 N_SETS = 5
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     c = params.controller
     assert isinstance(c, FuzzyParams)
-    return (c.error_scale_m, c.rate_scale_m_per_s, c.output_scale_v, c.derivative_filter_time_s, c.sample_period_s,
-            float(params.saturation.enabled), input_range_v(params))
+    return {
+        "error_scale_m": c.error_scale_m,
+        "rate_scale_m_per_s": c.rate_scale_m_per_s,
+        "output_scale_v": c.output_scale_v,
+        "filter_time_s": c.derivative_filter_time_s,
+        "sample_period_s": c.sample_period_s,
+        "saturation_on": float(params.saturation.enabled),
+        "command_limit_v": input_range_v(params),
+    }
 
 
 COMPONENT = Component(

@@ -67,17 +67,22 @@ MEMORY = ("next_event_s", "output_v", "integral_v", "derivative_v", "previous_er
 C_NEXT, C_U, C_INT, C_DER, C_EPREV = slots(MEMORY, *MEMORY)
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     assert isinstance(params.controller, PIDParams)
     return pack_gains(params.controller, params)
 
 
-def pack_gains(c: Any, params: SystemParams) -> tuple[float, ...]:
+def pack_gains(c: Any, params: SystemParams) -> dict[str, float]:
     """The PID slots from any block with the PID's gain fields, and the amplifier's input range."""
-    return (
-        c.kp_v_per_m, c.ki_v_per_m_s, c.kd_v_s_per_m, c.derivative_filter_time_s, c.sample_period_s,
-        float(params.saturation.enabled), input_range_v(params),
-    )
+    return {
+        "kp_v_per_m": c.kp_v_per_m,
+        "ki_v_per_m_s": c.ki_v_per_m_s,
+        "kd_v_s_per_m": c.kd_v_s_per_m,
+        "derivative_filter_time_s": c.derivative_filter_time_s,
+        "sample_period_s": c.sample_period_s,
+        "saturation_on": float(params.saturation.enabled),
+        "command_limit_v": input_range_v(params),
+    }
 
 
 COMPONENT = Component(

@@ -177,7 +177,7 @@ def desired_polynomial(frequency_rad_s: float, damping: float, observer_rad_s: f
     return float(coefficients[1]), float(coefficients[2]), float(coefficients[3]), float(coefficients[4])
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     """The slots; the prior's design must exist and give a stable ``R'`` (else a one-sentence error)."""
     c = params.controller
     assert isinstance(c, SelfTuningParams)
@@ -193,10 +193,21 @@ def pack(params: SystemParams) -> tuple[float, ...]:
             f"placement on the prior model gives an unstable controller filter R' (r_1 = {r1:.3g}); place the "
             "observer pole faster or the dominant pair slower."
         )
-    return (
-        ts, *poles, c.forgetting_factor, c.initial_covariance, c.adaptation_band_m, pole, b1, b2, g0,
-        c.estimate_range_factor, float(params.saturation.enabled), input_range_v(params),
-    )
+    a_c1, a_c2, a_c3, a_c4 = poles
+    return {
+        "sample_period_s": ts,
+        "a_c1": a_c1, "a_c2": a_c2, "a_c3": a_c3, "a_c4": a_c4,
+        "forgetting_factor": c.forgetting_factor,
+        "initial_covariance": c.initial_covariance,
+        "error_scale_m": c.adaptation_band_m,
+        "drive_pole": pole,
+        "drive_b1_m_per_v": b1,
+        "drive_b2_m_per_v": b2,
+        "prior_gain": g0,
+        "estimate_range_factor": c.estimate_range_factor,
+        "saturation_on": float(params.saturation.enabled),
+        "command_limit_v": input_range_v(params),
+    }
 
 
 COMPONENT = Component(

@@ -72,13 +72,18 @@ GUARDS = (Guard("boundary_layer", "the sliding variable inside its side of the b
                 kink=True),)
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     c = params.controller
     assert isinstance(c, SlidingModeParams)
-    return (
-        c.surface_slope_per_s, c.switching_gain_v, c.boundary_layer_m_per_s, c.derivative_filter_time_s,
-        c.sample_period_s, float(params.saturation.enabled), input_range_v(params),
-    )
+    return {
+        "lambda_per_s": c.surface_slope_per_s,
+        "gain_v": c.switching_gain_v,
+        "boundary_m_per_s": c.boundary_layer_m_per_s,
+        "filter_time_s": c.derivative_filter_time_s,
+        "sample_period_s": c.sample_period_s,
+        "saturation_on": float(params.saturation.enabled),
+        "command_limit_v": input_range_v(params),
+    }
 
 
 COMPONENT = Component(

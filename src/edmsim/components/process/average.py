@@ -24,7 +24,7 @@ from edmsim.components.process.equations import (
 )
 
 if TYPE_CHECKING:  # pragma: no cover
-    from edmsim.config.blocks import SystemParams
+    from edmsim.config.blocks import ProcessParams, SystemParams
 
 KIND = "average"
 """The process model's ``process.model``: its name in the registry and in parameter files."""
@@ -50,13 +50,30 @@ SIGNALS = (
 S_W, S_GAP, S_TD, S_VG, S_WEAR = slots(SIGNALS, *(s.name for s in SIGNALS))
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     pr = params.process
-    return (
-        pr.open_circuit_voltage_v, pr.arc_voltage_v, pr.short_circuit_voltage_v, pr.gap_current_a, pr.pulse_on_time_s,
-        pr.pulse_off_time_s, pr.removal_constant, pr.material_factor_m3_per_j, pr.electrode_area_m2,
-        pr.breakdown_coefficient, pr.breakdown_exponent, float(pr.sparking_frequency == "fixed"), pr.wear_ratio,
-    )
+    return {
+        **generator_slots(pr),
+        "fixed_sparking_frequency": float(pr.sparking_frequency == "fixed"),
+        "wear_ratio": pr.wear_ratio,
+    }
+
+
+def generator_slots(pr: ProcessParams) -> dict[str, float]:
+    """The slots of the generator and the breakdown law of ``[process]`` that both process models read."""
+    return {
+        "open_circuit_voltage_v": pr.open_circuit_voltage_v,
+        "arc_voltage_v": pr.arc_voltage_v,
+        "short_circuit_voltage_v": pr.short_circuit_voltage_v,
+        "gap_current_a": pr.gap_current_a,
+        "pulse_on_time_s": pr.pulse_on_time_s,
+        "pulse_off_time_s": pr.pulse_off_time_s,
+        "removal_constant": pr.removal_constant,
+        "material_factor_m3_per_j": pr.material_factor_m3_per_j,
+        "electrode_area_m2": pr.electrode_area_m2,
+        "breakdown_coefficient": pr.breakdown_coefficient,
+        "breakdown_exponent": pr.breakdown_exponent,
+    }
 
 
 COMPONENT = Component(

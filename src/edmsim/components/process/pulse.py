@@ -136,24 +136,41 @@ def weibull_scale_per_mean(shape: float) -> float:
     return 1.0 / math.gamma(1.0 + 1.0 / shape)
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     """The process's slots: the generator of ``[process]``, the laws of ``[pulse]``."""
+    from edmsim.components.process.average import generator_slots
     from edmsim.components.process.equations import reference_gap_m
 
     pr, pu = params.process, params.pulse
-    clean_arcs = math.exp(-pr.pulse_off_time_s / pu.deionisation_time_s) if pu.deionisation_time_s > 0.0 else 0.0
-    return (
-        pr.open_circuit_voltage_v, pr.arc_voltage_v, pr.short_circuit_voltage_v, pr.gap_current_a, pr.pulse_on_time_s,
-        pr.pulse_off_time_s, pr.removal_constant, pr.material_factor_m3_per_j, pr.electrode_area_m2,
-        pr.breakdown_coefficient, pr.breakdown_exponent, reference_gap_m(params),
-        pu.window_s, float(pu.seed), float(DELAY_LAWS.index(pu.delay_law)), pu.weibull_shape,
-        weibull_scale_per_mean(pu.weibull_shape), pu.open_timeout_s, math.sqrt(math.log1p(pu.crater_cv**2)),
-        float(pu.arcs_enabled), clean_arcs, pu.arc_removal_fraction, float(pu.debris_enabled), pu.flushing_time_s,
-        pu.debris_delay_fraction, pu.debris_arc_fraction, pu.debris_bridge_fraction,
-        pu.open_current_threshold_a, pu.short_voltage_threshold_v, pu.arc_delay_threshold_s, pr.wear_ratio,
-        pu.mixture_critical_gap_m, pu.mixture_transition_gap_m, pu.mixture_fast_shape,
-        pu.mixture_fast_delay_fraction * weibull_scale_per_mean(pu.mixture_fast_shape),
-    )
+    return {
+        **generator_slots(pr),
+        "reference_gap_m": reference_gap_m(params),
+        "window_s": pu.window_s,
+        "seed": float(pu.seed),
+        "delay_law": float(DELAY_LAWS.index(pu.delay_law)),
+        "weibull_shape": pu.weibull_shape,
+        "weibull_scale_per_mean": weibull_scale_per_mean(pu.weibull_shape),
+        "open_timeout_s": pu.open_timeout_s,
+        "crater_sigma": math.sqrt(math.log1p(pu.crater_cv**2)),
+        "arcs_on": float(pu.arcs_enabled),
+        "clean_arc_probability": (
+            math.exp(-pr.pulse_off_time_s / pu.deionisation_time_s) if pu.deionisation_time_s > 0.0 else 0.0
+        ),
+        "arc_removal_fraction": pu.arc_removal_fraction,
+        "debris_on": float(pu.debris_enabled),
+        "flushing_time_s": pu.flushing_time_s,
+        "debris_delay_fraction": pu.debris_delay_fraction,
+        "debris_arc_fraction": pu.debris_arc_fraction,
+        "debris_bridge_fraction": pu.debris_bridge_fraction,
+        "open_current_threshold_a": pu.open_current_threshold_a,
+        "short_voltage_threshold_v": pu.short_voltage_threshold_v,
+        "arc_delay_threshold_s": pu.arc_delay_threshold_s,
+        "wear_ratio": pr.wear_ratio,
+        "mixture_critical_gap_m": pu.mixture_critical_gap_m,
+        "mixture_transition_gap_m": pu.mixture_transition_gap_m,
+        "mixture_fast_shape": pu.mixture_fast_shape,
+        "mixture_fast_scale_per_mean": pu.mixture_fast_delay_fraction * weibull_scale_per_mean(pu.mixture_fast_shape),
+    }
 
 
 COMPONENT = Component(
