@@ -205,12 +205,12 @@ def test_machine_refuses_an_interval_the_window_analysis_cannot_use_before_runni
 def test_pulse_refuses_an_interval_the_replay_cannot_use_before_running(
     tmp_path: Path, preset: SystemParams, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import edmsim.cli
+    import edmsim.cli.run
 
     path = tmp_path / "bad.toml"
     path.write_text(to_toml(preset.with_values({"process.model": "pulse", "solver.output_interval_s": 4e-5})),
                     encoding="utf-8")
-    monkeypatch.setattr(edmsim.cli, "_run", lambda *a, **k: pytest.fail("simulated before refusing"))
+    monkeypatch.setattr(edmsim.cli.run, "_run", lambda *a, **k: pytest.fail("simulated before refusing"))
     out = tmp_path / "p"
     result = invoke("pulse", "--config", str(path), "--seeds", "3", "--out", str(out))
     assert_one_sentence_error(result, "pulse.window_s = 0.0001", "solver.output_interval_s = 4e-05", "whole multiple")
