@@ -29,6 +29,8 @@ def source_options(command: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def out_option(default: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """``--out FOLDER``, by default ``default``."""
+
     def add(command: Callable[..., Any]) -> Callable[..., Any]:
         return click.option(
             "--out", type=click.Path(file_okay=False, path_type=Path), default=Path(default), show_default=True,
@@ -49,6 +51,7 @@ def load_params(config: Path | None, preset: str | None) -> tuple[SystemParams, 
 
 
 def write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (never a half-written file)."""
     write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
