@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
 from edmsim.compiler.jit import python_function
+from edmsim.components.process import PROCESS_MODELS
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m, gap_voltage_v
 from edmsim.errors import ParameterError
 from edmsim.parameters.block import ControllerParams, _Block, choice, number, switch
@@ -386,8 +387,8 @@ class ProcessParams(_Block):
         meaning="Sparking frequency F_s of eq. (5): 'ignition_delay' 1 / (t_d + t_on + t_off) or 'fixed' 1 / (t_on + "
                 "t_off)",
     )
-    model: Literal["average", "pulse"] = choice(
-        choices=("average", "pulse"), default="average",
+    model: str = choice(
+        choices=tuple(PROCESS_MODELS), default="average",
         meaning="EDM process: 'average' (eqs. 5-7) or 'pulse' (stochastic pulse train)",
         source="chosen: average is the paper's",
     )

@@ -250,7 +250,7 @@ def _identifier(wire: str) -> str:
 
 
 def instance(component: Component, namespace: str, *, connect: Mapping[str, str] | None = None,
-             pack: Callable[[SystemParams], Sequence[float]] | None = None) -> Component:
+             pack: Callable[[SystemParams], Mapping[str, float]] | None = None) -> Component:
     """``component`` as the instance ``namespace`` of it, so that one component can appear
     more than once in a system (two axes from the same parts).
 

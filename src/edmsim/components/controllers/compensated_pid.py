@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, slots
@@ -62,6 +62,8 @@ from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "compensated_pid"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "compensated PID"
 """The controller's name in titles and tables."""
 
@@ -71,7 +73,7 @@ class CompensatedPIDParams(ControllerParams):
     """The PID's gains (defaults: the ``lee2016`` preset's) and the compensation switches.
     The given friction and dead-zone values are used only without ``..._from_model``."""
 
-    kind: Literal["compensated_pid"] = controller_kind("compensated_pid")
+    kind: str = controller_kind(KIND)
     kp_v_per_m: float = number(ge=0, default=2.0e5, **pid.PROPORTIONAL_GAIN)
     ki_v_per_m_s: float = number(ge=0, default=2.0e4, **pid.INTEGRAL_GAIN)
     kd_v_s_per_m: float = number(ge=0, default=4.0e3, **pid.DERIVATIVE_GAIN)
@@ -179,7 +181,7 @@ GUARDS = (
 G_BL, G_FS, G_FC, G_DZ = slots(GUARDS, "backlash_direction", "friction_speed", "friction_command", "dead_zone_inverse")
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     c, fr, dz, m = params.controller, params.friction, params.dead_zone, params.motor
     assert isinstance(c, CompensatedPIDParams)
     if c.friction_from_model:  # what the plant has (nothing when its friction is off)
@@ -192,13 +194,23 @@ def pack(params: SystemParams) -> tuple[float, ...]:
     width = (dz.half_width_v if dz.enabled else 0.0) if c.dead_zone_from_model else c.dead_zone_half_width_v
     bl = params.backlash
     gap = (bl.half_width_rad if bl.enabled else 0.0) if c.backlash_from_model else c.backlash_half_width_rad
-    return (
-        *pid.pack_gains(c, params),
-        float(c.friction_feedforward and on), m.armature_resistance_ohm / m.torque_constant_nm_per_a, tc, ts,
-        ws, c.friction_speed_band_rad_s, c.friction_command_band_v, float(c.dead_zone_inverse), width,
-        c.dead_zone_smoothing_v, float(c.backlash_inverse), gap, params.drivetrain.lead_m / (2.0 * math.pi),
-        c.backlash_direction_band_m,
-    )
+    return {
+        **pid.pack_gains(c, params),
+        "friction_on": float(c.friction_feedforward and on),
+        "resistance_over_kt_ohm_a_per_nm": m.armature_resistance_ohm / m.torque_constant_nm_per_a,
+        "coulomb_nm": tc,
+        "breakaway_nm": ts,
+        "stribeck_rad_s": ws,
+        "speed_band_rad_s": c.friction_speed_band_rad_s,
+        "command_band_v": c.friction_command_band_v,
+        "dead_zone_on": float(c.dead_zone_inverse),
+        "dead_zone_v": width,
+        "dead_zone_smoothing_v": c.dead_zone_smoothing_v,
+        "backlash_on": float(c.backlash_inverse),
+        "backlash_half_width_rad": gap,
+        "screw_radius_m": params.drivetrain.lead_m / (2.0 * math.pi),
+        "direction_band_m": c.backlash_direction_band_m,
+    }
 
 
 COMPONENT = Component(

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Input, Signal, State, slots
@@ -49,6 +49,8 @@ from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "fuzzy"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "fuzzy"
 """The controller's name in titles and tables."""
 
@@ -57,7 +59,7 @@ LABEL = "fuzzy"
 class FuzzyParams(ControllerParams):
     """Fuzzy PD gap controller (see the module docstring for the rule base)."""
 
-    kind: Literal["fuzzy"] = controller_kind("fuzzy")
+    kind: str = controller_kind(KIND)
     error_scale_m: float = number(
         gt=0, default=1.2e-4, unit="m", typical=(1e-6, 1e-3),
         meaning="Fuzzy input scale: the error that is 'positive big'",
@@ -89,11 +91,18 @@ C_NEXT, C_U, C_DER, C_EPREV = slots(MEMORY, *MEMORY)
 N_SETS = 5
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     c = params.controller
     assert isinstance(c, FuzzyParams)
-    return (c.error_scale_m, c.rate_scale_m_per_s, c.output_scale_v, c.derivative_filter_time_s, c.sample_period_s,
-            float(params.saturation.enabled), input_range_v(params))
+    return {
+        "error_scale_m": c.error_scale_m,
+        "rate_scale_m_per_s": c.rate_scale_m_per_s,
+        "output_scale_v": c.output_scale_v,
+        "filter_time_s": c.derivative_filter_time_s,
+        "sample_period_s": c.sample_period_s,
+        "saturation_on": float(params.saturation.enabled),
+        "command_limit_v": input_range_v(params),
+    }
 
 
 COMPONENT = Component(

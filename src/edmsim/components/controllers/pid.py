@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 from edmsim.compiler.jit import jit
 from edmsim.components.base import Component, Guard, Input, Mode, State, slots
@@ -26,6 +26,8 @@ from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, NumberDoc, 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "pid"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "PID"
 """The controller's name in titles and tables."""
 
@@ -62,7 +64,7 @@ class PIDParams(ControllerParams):
     the ``lee2016`` preset's gains (see its docstring for their source).
     """
 
-    kind: Literal["pid"] = controller_kind("pid")
+    kind: str = controller_kind(KIND)
     kp_v_per_m: float = number(ge=0, default=2.0e5, **PROPORTIONAL_GAIN)
     ki_v_per_m_s: float = number(ge=0, default=2.0e4, **INTEGRAL_GAIN)
     kd_v_s_per_m: float = number(ge=0, default=4.0e3, **DERIVATIVE_GAIN)
@@ -88,17 +90,22 @@ MEMORY = ("next_event_s", "output_v", "integral_v", "derivative_v", "previous_er
 C_NEXT, C_U, C_INT, C_DER, C_EPREV = slots(MEMORY, *MEMORY)
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     assert isinstance(params.controller, PIDParams)
     return pack_gains(params.controller, params)
 
 
-def pack_gains(c: Any, params: SystemParams) -> tuple[float, ...]:
+def pack_gains(c: Any, params: SystemParams) -> dict[str, float]:
     """The PID slots from any block with the PID's gain fields, and the amplifier's input range."""
-    return (
-        c.kp_v_per_m, c.ki_v_per_m_s, c.kd_v_s_per_m, c.derivative_filter_time_s, c.sample_period_s,
-        float(params.saturation.enabled), input_range_v(params),
-    )
+    return {
+        "kp_v_per_m": c.kp_v_per_m,
+        "ki_v_per_m_s": c.ki_v_per_m_s,
+        "kd_v_s_per_m": c.kd_v_s_per_m,
+        "derivative_filter_time_s": c.derivative_filter_time_s,
+        "sample_period_s": c.sample_period_s,
+        "saturation_on": float(params.saturation.enabled),
+        "command_limit_v": input_range_v(params),
+    }
 
 
 COMPONENT = Component(

@@ -57,7 +57,7 @@ from __future__ import annotations
 import cmath
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -72,6 +72,8 @@ from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "self_tuning"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "self-tuning regulator"
 """The controller's name in titles and tables."""
 
@@ -82,7 +84,7 @@ class SelfTuningParams(ControllerParams):
     placement (see the module docstring). Defaults: chosen for the ``lee2016`` EDM loop
     (``benchmarks/bench_adaptive_mrr.py`` says how)."""
 
-    kind: Literal["self_tuning"] = controller_kind("self_tuning")
+    kind: str = controller_kind(KIND)
     sample_period_s: float = number(gt=0, default=1.0e-3, **SAMPLE_PERIOD)
     closed_loop_frequency_rad_s: float = number(
         gt=0, default=30.0, unit="rad/s", typical=(10.0, 2e3),
@@ -205,7 +207,7 @@ def desired_polynomial(frequency_rad_s: float, damping: float, observer_rad_s: f
     return float(coefficients[1]), float(coefficients[2]), float(coefficients[3]), float(coefficients[4])
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     """The slots; the prior's design must exist and give a stable ``R'`` (else a one-sentence error)."""
     c = params.controller
     assert isinstance(c, SelfTuningParams)
@@ -221,10 +223,21 @@ def pack(params: SystemParams) -> tuple[float, ...]:
             f"placement on the prior model gives an unstable controller filter R' (r_1 = {r1:.3g}); place the "
             "observer pole faster or the dominant pair slower."
         )
-    return (
-        ts, *poles, c.forgetting_factor, c.initial_covariance, c.adaptation_band_m, pole, b1, b2, g0,
-        c.estimate_range_factor, float(params.saturation.enabled), input_range_v(params),
-    )
+    a_c1, a_c2, a_c3, a_c4 = poles
+    return {
+        "sample_period_s": ts,
+        "a_c1": a_c1, "a_c2": a_c2, "a_c3": a_c3, "a_c4": a_c4,
+        "forgetting_factor": c.forgetting_factor,
+        "initial_covariance": c.initial_covariance,
+        "error_scale_m": c.adaptation_band_m,
+        "drive_pole": pole,
+        "drive_b1_m_per_v": b1,
+        "drive_b2_m_per_v": b2,
+        "prior_gain": g0,
+        "estimate_range_factor": c.estimate_range_factor,
+        "saturation_on": float(params.saturation.enabled),
+        "command_limit_v": input_range_v(params),
+    }
 
 
 COMPONENT = Component(

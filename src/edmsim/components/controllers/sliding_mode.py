@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
@@ -38,6 +38,8 @@ from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
+KIND = "sliding_mode"
+"""The controller's ``controller.kind``: its name in the registry and in parameter files."""
 LABEL = "sliding-mode"
 """The controller's name in titles and tables."""
 
@@ -48,7 +50,7 @@ class SlidingModeParams(ControllerParams):
     ``lee2016`` PID inside the layer, ``lambda = Kp / Kd = 50 /s`` and ``K / phi = Kd``,
     with ``K`` the 24 V amplifier limit."""
 
-    kind: Literal["sliding_mode"] = controller_kind("sliding_mode")
+    kind: str = controller_kind(KIND)
     surface_slope_per_s: float = number(
         gt=0, default=50.0, unit="1/s", typical=(1.0, 1e3),
         meaning="Sliding surface slope λ of s = de/dt + λ e",
@@ -83,13 +85,18 @@ GUARDS = (Guard("boundary_layer", "the sliding variable inside its side of the b
                 kink=True),)
 
 
-def pack(params: SystemParams) -> tuple[float, ...]:
+def pack(params: SystemParams) -> dict[str, float]:
     c = params.controller
     assert isinstance(c, SlidingModeParams)
-    return (
-        c.surface_slope_per_s, c.switching_gain_v, c.boundary_layer_m_per_s, c.derivative_filter_time_s,
-        c.sample_period_s, float(params.saturation.enabled), input_range_v(params),
-    )
+    return {
+        "lambda_per_s": c.surface_slope_per_s,
+        "gain_v": c.switching_gain_v,
+        "boundary_m_per_s": c.boundary_layer_m_per_s,
+        "filter_time_s": c.derivative_filter_time_s,
+        "sample_period_s": c.sample_period_s,
+        "saturation_on": float(params.saturation.enabled),
+        "command_limit_v": input_range_v(params),
+    }
 
 
 COMPONENT = Component(
