@@ -560,7 +560,7 @@ def test_max_evaluations_counts_every_simulation_of_the_fit(traces: Path, monkey
     Jacobians, the step check, profiles and the suggestion together stay within it (each
     evaluation simulates both data sets once), the count reported is the count made, and a
     budget that runs out is reported with the stage where it did."""
-    from edmsim.studies.fit import traces as trace_module
+    from edmsim.studies.fit import problem as trace_module
 
     calls = []
     real = trace_module.simulate_data_set
@@ -707,7 +707,7 @@ def test_runs_that_fail_wall_off_their_region_and_the_fit_still_finds_the_truth(
     every run above 3.5 mN m of Coulomb friction failing, the fit keeps out of there and
     still recovers the 2.5 mN m that made the data, inside its interval."""
     from edmsim.errors import SimulationError
-    from edmsim.studies.fit import traces as trace_module
+    from edmsim.studies.fit import problem as trace_module
 
     real = trace_module.simulate_data_set
 
