@@ -20,6 +20,11 @@ below it; on a rigid drive it adds ``F p / (2 pi n)`` to the motor's dry frictio
 Motor, gear, screw and ram are one mechanical body whenever the gear is rigid or the shaft
 sticks, so their dynamics are one component; the static laws it uses (dead zone,
 saturation, friction curve) are the functions of :mod:`edmsim.components.nonlinearities`.
+The shaft friction law is chosen by ``friction.kind`` (:mod:`edmsim.components.friction`):
+the Karnopp law's stick-slip modes are this component's (they reset and hold the body's
+speed), packed from the law's ``body_friction``; a law with a state of its own (LuGre) is a
+component beside this one, whose torque arrives on the input ``friction_torque_nm`` and
+joins ``T_f`` in every mode that moves the shaft.
 
 Every jump of the dynamics is a mode change: the slip direction or the stuck state, the
 backlash gap or a contact side, the electrode free or on the workpiece; so is every kink of
@@ -60,6 +65,7 @@ import numpy as np
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
+from edmsim.components.friction import FRICTION_LAWS
 from edmsim.components.nonlinearities import dead_zone, kinetic_friction_nm, saturation
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -165,15 +171,14 @@ def input_range_v(params: SystemParams) -> float:
 
 
 def pack(params: SystemParams) -> tuple[float, ...]:
-    """Parameter slots (switched-off blocks packed as off; breakaway = Coulomb without stiction)."""
+    """Parameter slots (switched-off blocks packed as off; the stick-slip friction from the law's
+    ``body_friction``)."""
     m, fr, dz, sat = params.motor, params.friction, params.dead_zone, params.saturation
     bl, dt = params.backlash, params.drivetrain
-    coulomb = fr.coulomb_torque_nm if fr.enabled else 0.0
-    breakaway = (fr.breakaway_torque_nm if fr.stiction_enabled else fr.coulomb_torque_nm) if fr.enabled else 0.0
     return (
         m.armature_resistance_ohm, m.armature_inductance_h, m.torque_constant_nm_per_a, m.back_emf_constant_v_s_per_rad,
         m.rotor_inertia_kg_m2, m.viscous_friction_nm_s_per_rad,
-        coulomb, breakaway, float(fr.stiction_enabled and fr.stribeck_enabled), fr.stribeck_velocity_rad_s,
+        *FRICTION_LAWS[fr.kind].body_friction(fr),
         float(dz.enabled), dz.half_width_v, float(sat.enabled), sat.voltage_limit_v,
         float(bl.enabled), bl.half_width_rad, bl.contact_stiffness_nm_per_rad, bl.contact_damping_nm_s_per_rad,
         dt.gear_ratio, dt.screw_inertia_kg_m2, dt.screw_viscous_friction_nm_s_per_rad, dt.lead_m / (2.0 * math.pi),
@@ -192,7 +197,8 @@ COMPONENT = Component(
     modes=MODES,
     guards=GUARDS,
     memory=MEMORY,
-    inputs=(Input("voltage_cmd_v"), Input("stop_position_m", default=-math.inf)),
+    inputs=(Input("voltage_cmd_v"), Input("stop_position_m", default=-math.inf),
+            Input("friction_torque_nm", default=0.0)),
     outputs=("electrode_position_m", "electrode_velocity_m_s", "on_workpiece", "motor_speed_rad_s",
              "backlash_deflection_rad"),
     signals=SIGNALS,
@@ -370,8 +376,9 @@ def outputs(t, x, m, c, p):
 
 
 @inline
-def derivatives(t, x, m, c, p, u_cmd, w, dx):
-    """Eqs. (1)-(3) and the drivetrain in the current mode, with the energy accounts."""
+def derivatives(t, x, m, c, p, u_cmd, w, t_law, dx):
+    """Eqs. (1)-(3) and the drivetrain in the current mode, with the energy accounts; ``t_law``
+    is the friction law's own torque on the motor shaft (the input ``friction_torque_nm``)."""
     v = amplifier_voltage(u_cmd, m, p)
     i = x[I]
     wm = x[WM]
@@ -379,11 +386,11 @@ def derivatives(t, x, m, c, p, u_cmd, w, dx):
     fm = m[M_FRICTION]
     # (1) armature circuit
     dx[I] = (v - p[RA] * i - p[KE] * wm) / p[LA]
-    # (3) sliding friction with the slip direction of the mode
-    tf = 0.0
+    # (3) sliding friction with the slip direction of the mode, plus a law's own torque (LuGre; 0 for Karnopp)
+    tf = t_law
     if fm in (FR_POS, FR_NEG):
         s = 1.0 if fm == FR_POS else -1.0
-        tf = kinetic_friction_nm(wm, s, p[TC], p[TS], p[STRIBECK_ON] > 0.5, p[WS_STRIBECK])
+        tf += kinetic_friction_nm(wm, s, p[TC], p[TS], p[STRIBECK_ON] > 0.5, p[WS_STRIBECK])
         if m[M_BACKLASH] == BL_RIGID:
             tf += s * p[TGW] / n  # the guideway, through the rigid screw and gear
     blocked = m[M_STOP] == ST_BLOCKED
@@ -423,7 +430,7 @@ def derivatives(t, x, m, c, p, u_cmd, w, dx):
 
 
 @inline
-def guards(t, x, m, c, p, u_cmd, w, g):
+def guards(t, x, m, c, p, u_cmd, w, t_law, g):
     """Slip speed or breakaway margin, backlash flanks, gap or pushing force, amplifier edges."""
     for k in range(N_GUARDS):
         g[k] = 1.0
@@ -492,7 +499,7 @@ def _touch(x, p, w):
 
 
 @jit
-def transition(k, t, x, m, c, p, u_cmd, w):
+def transition(k, t, x, m, c, p, u_cmd, w, t_law):
     """The mode change of guard ``k`` at a located crossing, with its state resets."""
     if k == G_FRICTION:
         fm = m[M_FRICTION]
@@ -540,7 +547,7 @@ def transition(k, t, x, m, c, p, u_cmd, w):
 
 
 @jit
-def initialise(t, x, m, c, p, u_cmd, w):
+def initialise(t, x, m, c, p, u_cmd, w, t_law):
     """A shaft at rest with dry friction starts stuck (on a rigid drive the guideway's counts
     as the motor's); the gear in the middle of its backlash; with backlash the screw has its
     own guideway mode; the stop free when there is a workpiece (a finite surface position),
@@ -560,7 +567,7 @@ def initialise(t, x, m, c, p, u_cmd, w):
 
 
 @inline
-def record(t, x, m, c, p, u_cmd, w, row):
+def record(t, x, m, c, p, u_cmd, w, t_law, row):
     """The signals of :data:`SIGNALS`."""
     row[S_UCMD] = u_cmd
     row[S_UMOT] = amplifier_voltage(u_cmd, m, p)

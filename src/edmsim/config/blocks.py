@@ -15,12 +15,14 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Any, ClassVar, Literal
 
 from edmsim.compiler.jit import python_function
+from edmsim.components.friction.karnopp import FrictionParams
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m, gap_voltage_v
 from edmsim.errors import ParameterError
-from edmsim.parameters.block import ControllerParams, _Block, _num, _rule
+from edmsim.parameters.block import ControllerParams, FrictionLawParams, _Block, _num, _rule
 from edmsim.parameters.info import unknown_path
 
 __all__ = [
@@ -30,7 +32,8 @@ __all__ = [
     "SaturationParams",
     "BacklashParams",
     "DrivetrainParams",
-    "controller_class",
+    "kind_class",
+    "kinds",
     "ProcessParams",
     "PulseParams",
     "MotionParams",
@@ -58,32 +61,6 @@ class MotorParams(_Block):
     back_emf_constant_v_s_per_rad: float = _num(gt=0)
     rotor_inertia_kg_m2: float = _num(gt=0)
     viscous_friction_nm_s_per_rad: float = _num(ge=0)
-
-
-@dataclass(frozen=True, kw_only=True)
-class FrictionParams(_Block):
-    """Nonlinear motor-shaft friction, eq. (3): Coulomb, stiction and a Stribeck curve.
-
-    With stiction the shaft has a true stuck state: at rest it stays exactly at rest while
-    the driving torque is below ``breakaway_torque_nm``. Without it, breakaway equals
-    Coulomb. The Stribeck curve blends breakaway into Coulomb with
-    ``exp(-(omega / stribeck_velocity_rad_s)**2)``.
-    """
-
-    section: ClassVar[str] = "friction"
-    enabled: bool = True
-    coulomb_torque_nm: float = _num(ge=0)
-    stiction_enabled: bool = True
-    breakaway_torque_nm: float = _num(ge=0)
-    stribeck_enabled: bool = True
-    stribeck_velocity_rad_s: float = _num(gt=0)
-
-    def _check(self) -> None:
-        if self.stiction_enabled and self.breakaway_torque_nm < self.coulomb_torque_nm:
-            raise ParameterError(
-                f"friction.breakaway_torque_nm = {self.breakaway_torque_nm!r} is not allowed: "
-                f"it must be >= friction.coulomb_torque_nm ({self.coulomb_torque_nm!r})."
-            )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,24 +120,45 @@ class DrivetrainParams(_Block):
     guideway_friction_n: float = _num(ge=0, default=0.0)
 
 
-def block_fields(section: str) -> dict[str, dataclasses.Field[Any]]:
-    """The fields a path ``section.field`` may name; for the controller, those of any kind."""
+def kinds(section: str) -> dict[str, ModuleType]:
+    """The registry of a section whose block is chosen by its ``kind``: the controller kinds
+    (:mod:`edmsim.components.controllers`) and the friction laws
+    (:mod:`edmsim.components.friction`), each module with its block ``Params``; empty for
+    the other sections."""
     if section == "controller":
         from edmsim.components.controllers import CONTROLLERS
 
-        return {f.name: f for module in CONTROLLERS.values() for f in dataclasses.fields(module.Params)}
-    return {f.name: f for f in dataclasses.fields(BLOCKS[section])} if section in BLOCKS else {}
+        return CONTROLLERS
+    if section == "friction":
+        from edmsim.components.friction import FRICTION_LAWS
+
+        return FRICTION_LAWS
+    return {}
 
 
-def controller_class(kind: Any) -> type[ControllerParams]:
-    """The parameter block of controller ``kind``, or a one-sentence error."""
-    from edmsim.components.controllers import CONTROLLERS
+def block_classes(section: str) -> tuple[type[_Block], ...]:
+    """Every block class of ``section``: one per kind where a kind chooses it, else its one block."""
+    registry = kinds(section)
+    if registry:
+        return tuple(module.Params for module in registry.values())
+    return (BLOCKS[section],) if section in BLOCKS else ()
 
-    if not isinstance(kind, str) or kind not in CONTROLLERS:
+
+def block_fields(section: str) -> dict[str, dataclasses.Field[Any]]:
+    """The fields a path ``section.field`` may name; for a section with kinds, those of any kind."""
+    return {f.name: f for cls in block_classes(section) for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+
+
+def kind_class(section: str, kind: Any) -> type[_Block]:
+    """The parameter block of ``kind`` in ``section`` (a controller kind, a friction law), or a
+    one-sentence error."""
+    registry = kinds(section)
+    if not isinstance(kind, str) or kind not in registry:
         raise ParameterError(
-            f"controller.kind = {kind!r} is not allowed: choose one of {', '.join(map(repr, CONTROLLERS))}."
+            f"{section}.kind = {kind!r} is not allowed: choose one of {', '.join(map(repr, registry))}."
         )
-    return CONTROLLERS[kind].Params
+    cls: type[_Block] = registry[kind].Params
+    return cls
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -329,7 +327,7 @@ BLOCKS: dict[str, type[_Block]] = {
     cls.section: cls
     for cls in (
         MotorParams,
-        FrictionParams,
+        FrictionLawParams,
         DeadZoneParams,
         SaturationParams,
         BacklashParams,
@@ -352,7 +350,7 @@ class SystemParams:
     """The whole system: one block per section, as in the TOML file."""
 
     motor: MotorParams
-    friction: FrictionParams
+    friction: FrictionLawParams
     dead_zone: DeadZoneParams
     saturation: SaturationParams
     backlash: BacklashParams
@@ -407,20 +405,25 @@ class SystemParams:
         raise ParameterError(f"model = {name!r} is not allowed: choose 'linear' or 'nonlinear'.")
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        """Nested plain dict, section -> field -> value (the TOML layout)."""
-        return {name: dataclasses.asdict(getattr(self, name)) for name in BLOCKS}
+        """Nested plain dict, section -> field -> value (the TOML layout). The default friction
+        law writes no ``kind``, so a Karnopp file, and every digest of one, is what it was
+        before the laws had kinds."""
+        blocks = {name: dataclasses.asdict(getattr(self, name)) for name in BLOCKS}
+        if self.friction.kind == next(iter(kinds("friction"))):
+            del blocks["friction"]["kind"]
+        return blocks
 
     def block_class(self, section: str, kind: Any = None) -> type[_Block]:
-        """The block class of ``section``: the one in use, or for the controller that of ``kind``."""
-        if section == "controller" and kind is not None and kind != self.controller.kind:
-            return controller_class(kind)
+        """The block class of ``section``: the one in use, or for a section with kinds that of ``kind``."""
+        if kinds(section) and kind is not None and kind != getattr(self, section).kind:
+            return kind_class(section, kind)
         return type(getattr(self, section))
 
     def replace_block(self, section: str, values: dict[str, Any]) -> _Block:
-        """Block ``section`` with ``values`` changed; a new ``controller.kind`` starts from
-        that kind's defaults."""
-        kind = values.get("kind") if section == "controller" else None
-        if kind is not None and kind != self.controller.kind:
+        """Block ``section`` with ``values`` changed; a new ``kind`` (of the controller, of the
+        friction law) starts from that kind's defaults."""
+        kind = values.get("kind") if kinds(section) else None
+        if kind is not None and kind != getattr(self, section).kind:
             return self.block_class(section, kind)(**values)
         return getattr(self, section).replace(**values)
 

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 
-from edmsim.components.controllers import CONTROLLERS
-from edmsim.config.blocks import SystemParams
+from edmsim.config.blocks import SystemParams, kinds
 from edmsim.errors import ParameterError
 from edmsim.parameters.info import _INFO, _did_you_mean, format_value
 
 __all__ = ["explain"]
+
+_KIND_NAMES = {"controller": "Controller kinds", "friction": "Friction laws"}
 
 
 def explain(name: str, params: SystemParams | None = None, preset: str = "these parameters") -> str:
@@ -31,15 +32,18 @@ def explain(name: str, params: SystemParams | None = None, preset: str = "these 
     for path in paths:
         section, _, field = path.partition(".")
         lines += [path, f"    {_INFO[path].describe()}"]
-        if section == "controller":
-            kinds = [kind for kind, module in CONTROLLERS.items() if field in module.Params.__dataclass_fields__]
-            lines.append(f"    Controller kinds: {', '.join(kinds)}.")
+        registry = kinds(section)
+        if registry:
+            owners = [kind for kind, module in registry.items() if field in module.Params.__dataclass_fields__]
+            lines.append(f"    {_KIND_NAMES[section]}: {', '.join(owners)}.")
             defaults = [f"{kind} {_shown(path, module.Params.__dataclass_fields__[field].default)}"
-                        for kind, module in CONTROLLERS.items()
+                        for kind, module in registry.items()
                         if field in module.Params.__dataclass_fields__ and field != "kind"
                         and module.Params.__dataclass_fields__[field].default is not dataclasses.MISSING]
-            if defaults:
+            if defaults and section == "controller":
                 lines.append(f"    Default: {', '.join(defaults)} (`edmsim params --kind KIND` prints a kind's block).")
+            elif defaults:
+                lines.append(f"    Default: {', '.join(defaults)}.")
         block = getattr(params, section, None)
         if block is not None and hasattr(block, field):
             lines.append(f"    In {preset}: {_shown(path, getattr(block, field))}.")

@@ -20,7 +20,7 @@ from typing import Any, BinaryIO
 
 import tomli_w
 
-from edmsim.config.blocks import BLOCKS, SystemParams, matched_control_gain_m_per_v
+from edmsim.config.blocks import BLOCKS, SystemParams, kinds, matched_control_gain_m_per_v
 from edmsim.config.presets import get_preset
 from edmsim.errors import ParameterError
 from edmsim.parameters.info import closest_path, format_value, parameter_info
@@ -101,13 +101,11 @@ def parse_config(doc: dict[str, Any], source: str = "config") -> SystemParams:
             raise ParameterError(f"{source}: {err}") from None
         for key in values:
             if key not in names:
-                kind = values.get("kind") if section == "controller" else None
+                kind = values.get("kind") if kinds(section) else None
                 which = f" with kind = {kind!r}" if kind is not None else ""
                 hint = " (a new kind starts from its own defaults: remove the other kind's keys)" if which else ""
-                from edmsim.components.controllers import CONTROLLERS
-
-                owners = [k for k, module in CONTROLLERS.items() if section == "controller"
-                          and key in {f.name for f in dataclasses.fields(module.Params)}]
+                owners = [k for k, module in kinds(section).items()
+                          if key in {f.name for f in dataclasses.fields(module.Params)}]
                 hint += f" ('{key}' belongs to kind = {owners[0]!r})" if owners else ""
                 raise ParameterError(
                     f"{source}: unknown key '{section}.{key}'{_did_you_mean(key, sorted(names))}; allowed keys in "

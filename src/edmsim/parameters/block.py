@@ -21,7 +21,7 @@ import numpy as np
 from edmsim.errors import ParameterError
 from edmsim.parameters.info import block_doc, check_plausible, unknown_path
 
-__all__ = ["ControllerParams"]
+__all__ = ["ControllerParams", "FrictionLawParams"]
 
 
 def _rule(
@@ -121,3 +121,14 @@ class ControllerParams(_Block):  # not a dataclass: each kind's subclass declare
     section: ClassVar[str] = "controller"
     kind: str
     sample_period_s: float
+
+
+class FrictionLawParams(_Block):  # not a dataclass: each law's subclass declares its fields
+    """The ``[friction]`` block: each shaft friction law (``kind = "karnopp"``, the default,
+    or ``"lugre"``) has its own block, a subclass defined beside the law in
+    :mod:`edmsim.components.friction`. Every law has the switch ``enabled`` (off in the
+    linear model) and the steady-state (Stribeck) curve it reaches at constant speed."""
+
+    section: ClassVar[str] = "friction"
+    kind: str
+    enabled: bool

@@ -1,7 +1,7 @@
 """What every parameter field means: one table of meaning, SI unit, typical range and source.
 
-Every field of every parameter block (:mod:`edmsim.config.blocks` and each controller kind's block
-in :mod:`edmsim.components.controllers`) has one entry, keyed by its dotted path
+Every field of every parameter block (:mod:`edmsim.config.blocks`, each controller kind's block
+in :mod:`edmsim.components.controllers` and each friction law's in :mod:`edmsim.components.friction`) has one entry, keyed by its dotted path
 (``"motor.armature_resistance_ohm"``). The table feeds the comments of ``edmsim params``,
 ``help()`` on each block, ``edmsim params --explain NAME``, the documentation pages and the
 plausibility check (:class:`PlausibilityWarning`).
@@ -90,7 +90,11 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
         "Viscous friction B of the motor shaft, eqs. (2)-(3) (linear, in the linear model too)", (1e-8, 1e-3),
         f"{_SERVO_MOTORS} (damping constant; CTMS 3.5e-6 N·m·s/rad)",
     ),
-    # friction, eq. (3)
+    # friction, eq. (3): every law (kind), then each law's own fields
+    "friction.kind": (
+        "Shaft friction law, each with its own block of fields: 'karnopp' (eq. 3 with a stuck state, the default) "
+        "or 'lugre' (Canudas de Wit et al. 1995, a bristle state)", None, "a choice",
+    ),
     "friction.enabled": ("Nonlinear shaft friction (Coulomb, stiction, Stribeck) on", None, _SWITCH),
     "friction.coulomb_torque_nm": (
         "Coulomb friction torque T_C at the motor shaft, eq. (3)", (1e-5, 0.05),
@@ -113,6 +117,20 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
         "Stribeck velocity ω_s of exp(-(ω/ω_s)²) at the motor shaft", (0.01, 30.0),
         "friction literature (Armstrong-Hélouvry et al. 1994): Stribeck velocities of 1e-4 to 1e-1 m/s at the "
         "contact, over contact radii of 3 mm to 10 mm",
+    ),
+    "friction.bristle_stiffness_nm_per_rad": (
+        "LuGre bristle stiffness σ0: the presliding torque per rad of bristle deflection z (kind 'lugre')", (1.0, 1e3),
+        "chosen: presliding displacements T_S / σ0 of 3 µrad to 3 mrad at 3 mN·m, the micrometre presliding of "
+        "steel contacts (Armstrong-Hélouvry et al. 1994) at contact radii of mm",
+    ),
+    "friction.bristle_damping_nm_s_per_rad": (
+        "LuGre bristle damping σ1 on dz/dt (kind 'lugre')", (3e-5, 0.1),
+        "chosen: presliding damping ratios σ1 / (2 sqrt(σ0 J)) of 0.01 to 1 for the rotor over σ0's range "
+        "(Canudas de Wit et al. 1995 take σ1 = sqrt(σ0 m), a ratio of 0.5)",
+    ),
+    "friction.viscous_friction_nm_s_per_rad": (
+        "LuGre viscous friction σ2 ω, added to the motor's B (kind 'lugre')", (1e-8, 1e-3),
+        "as motor.viscous_friction_nm_s_per_rad",
     ),
     # dead zone, Fig. 5
     "dead_zone.enabled": ("Dead band on the drive input voltage on (Fig. 5)", None, _SWITCH),

@@ -66,6 +66,11 @@ def simulate_batch(
         raise ParameterError(
             f"controller kinds {sorted(kinds)} differ between variants: a batch shares one controller kind."
         )
+    laws = {r.friction.kind for r in runs}
+    if len(laws) > 1:
+        raise ParameterError(
+            f"friction laws {sorted(laws)} differ between variants: a batch shares one friction.kind."
+        )
     compositions = {(r.process.model, r.motions.any_enabled) for r in runs}
     if len(compositions) > 1:
         raise ParameterError(

@@ -193,7 +193,7 @@ class EDMGapVectorEnv(VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
-        system = stepping_system("edm")
+        system = stepping_system("edm", self.env.base.friction.kind)
         self._system, self._mod = system, system.module
         n = num_envs
         self._p = np.zeros((n, system.n_params))

@@ -16,6 +16,7 @@ from typing import Literal
 from edmsim.components import gap_sensor, position_reference, servo_drive, servo_motions, voltage_step
 from edmsim.components.base import Component
 from edmsim.components.controllers import CONTROLLERS, controller_label
+from edmsim.components.friction import friction_components
 from edmsim.components.process import average, pulse
 from edmsim.components.process.equations import reference_gap_m
 from edmsim.config.blocks import SolverParams, SystemParams
@@ -112,11 +113,11 @@ class Experiment:
         return "control_error_m" in self.source.outputs
 
     def components(
-        self, controller: str = "pid", process: str = "average", motions: bool = False
+        self, controller: str = "pid", process: str = "average", motions: bool = False, friction: str = "karnopp"
     ) -> tuple[Component, ...]:
         """The components of this experiment's system, with the controller of kind ``controller``,
-        the EDM process ``process`` and, with ``motions``, the servo motions between the gap
-        sensor and the controller."""
+        the EDM process ``process``, with ``motions`` the servo motions between the gap
+        sensor and the controller, and the friction law ``friction``'s component if it has one."""
         parts = [servo_drive.COMPONENT, self.source]
         if self.closed_loop:
             parts.append(CONTROLLERS[controller].COMPONENT)
@@ -125,7 +126,7 @@ class Experiment:
             if motions:
                 parts[1] = servo_motions.SENSOR_COMPONENT
                 parts.append(servo_motions.COMPONENT)
-        return tuple(parts)
+        return (*parts, *friction_components(friction))
 
 
 EXPERIMENTS: dict[str, Experiment] = {
@@ -209,22 +210,28 @@ def check_solver(params: SystemParams, experiment: str, solver: SolverParams) ->
 
 
 @cache
-def system_for(experiment: str, controller: str = "pid", process: str = "average", motions: bool = False) -> System:
+def system_for(
+    experiment: str, controller: str = "pid", process: str = "average", motions: bool = False,
+    friction: str = "karnopp",
+) -> System:
     """The compiled system of ``experiment`` with a controller of kind ``controller``, the
-    EDM process ``process`` and the servo motions if ``motions`` (one per Python process,
-    built on first use; the open loop has no controller, only ``edm`` has a process)."""
+    EDM process ``process``, the servo motions if ``motions`` and the friction law
+    ``friction`` (one per Python process, built on first use; the open loop has no
+    controller, only ``edm`` has a process)."""
     spec = experiment_spec(experiment)
     if not spec.has_workpiece:
         process, motions = "average", False
     if not spec.closed_loop:
-        return System(spec.components())
-    return System(spec.components(controller, process, motions))
+        return System(spec.components(friction=friction))
+    return System(spec.components(controller, process, motions, friction))
 
 
 def system_of(params: SystemParams, experiment: str) -> System:
     """The compiled system that runs ``params`` in ``experiment``: its controller kind,
-    process model and servo motions."""
-    return system_for(experiment, params.controller.kind, params.process.model, params.motions.any_enabled)
+    process model, servo motions and friction law."""
+    return system_for(
+        experiment, params.controller.kind, params.process.model, params.motions.any_enabled, params.friction.kind
+    )
 
 
 def simulate(

@@ -15,6 +15,7 @@ from functools import cache
 import numpy as np
 
 from edmsim.components import external_command, gap_sensor, servo_drive
+from edmsim.components.friction import friction_components
 from edmsim.components.process import average
 from edmsim.config.blocks import SystemParams
 from edmsim.engine.system import System
@@ -25,18 +26,20 @@ from edmsim.solver import status as S
 __all__ = ["RunSession", "Stepper", "stepping_system"]
 
 
-def stepping_system(experiment: str) -> System:
-    """The system a :class:`Stepper` advances: ``servo`` (no workpiece) or ``edm``."""
+def stepping_system(experiment: str, friction: str = "karnopp") -> System:
+    """The system a :class:`Stepper` advances: ``servo`` (no workpiece) or ``edm``, with the
+    friction law ``friction``."""
     if not isinstance(experiment, str) or experiment not in ("servo", "edm"):
         raise ParameterError(f"experiment = {experiment!r} is not allowed for stepping: choose 'servo' or 'edm'.")
-    return _stepping_system(experiment)
+    return _stepping_system(experiment, friction)
 
 
 @cache
-def _stepping_system(experiment: str) -> System:
+def _stepping_system(experiment: str, friction: str) -> System:
+    law = friction_components(friction)
     if experiment == "servo":
-        return System([servo_drive.COMPONENT, external_command.COMPONENT])
-    return System([servo_drive.COMPONENT, external_command.COMPONENT, average.COMPONENT, gap_sensor.COMPONENT])
+        return System([servo_drive.COMPONENT, external_command.COMPONENT, *law])
+    return System([servo_drive.COMPONENT, external_command.COMPONENT, average.COMPONENT, gap_sensor.COMPONENT, *law])
 
 
 def _check_params(params: object) -> SystemParams:
@@ -159,7 +162,7 @@ class Stepper:
             raise ParameterError(
                 f"control_period_s = {control_period_s!r} is not allowed: it must be a finite number > 0."
             )
-        self.system = stepping_system(experiment)
+        self.system = stepping_system(experiment, params.friction.kind)
         self.control_period_s = float(control_period_s)
         self._command = self.system.param_index("external_command.command_v")
         self.model: Model = model

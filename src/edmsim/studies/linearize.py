@@ -30,7 +30,7 @@ import numpy as np
 
 from edmsim.components.controllers.pid import PIDParams
 from edmsim.components.nonlinearities import backlash_play, dead_zone
-from edmsim.config.blocks import SystemParams
+from edmsim.config.blocks import FrictionParams, SystemParams
 from edmsim.errors import ParameterError
 from edmsim.simulation.operating_point import OperatingPoint, checked_params
 
@@ -240,6 +240,11 @@ def to_nlsys(params: SystemParams, *, smoothing_rad_s: float = 1e-2) -> Any:
     python-control's solvers."""
     ct = _import_control()
     mo, fr, dz, sat = checked_params(params).motor, params.friction, params.dead_zone, params.saturation
+    if not isinstance(fr, FrictionParams):
+        raise ParameterError(
+            f"friction.kind = {fr.kind!r} is not allowed in to_nlsys: its memoryless plant has the Karnopp law only "
+            "(friction.kind = 'karnopp'), as a law with a state of its own needs that state."
+        )
     bl, d = params.backlash, params.drivetrain
     r = d.lead_m / (2 * math.pi)
     jl = d.screw_inertia_kg_m2 + d.ram_mass_kg * r * r

@@ -9,8 +9,8 @@ the PID's.
   and the direction ``d = sgn(omega)`` while the motor turns faster than
   ``friction_speed_band_rad_s``, else the direction the PID asks for,
   ``sat(u_pid / friction_command_band_v)`` (so a stuck shaft gets the breakaway torque in the
-  direction it must move). Values from the plant's friction block (``friction_from_model``),
-  or the user's.
+  direction it must move). Values from the steady-state (Stribeck) curve of the plant's
+  friction law, whichever ``friction.kind`` it is (``friction_from_model``), or the user's.
 * Dead-zone inverse (Tao & Kokotović, *Adaptive Control of Systems with Actuator and Sensor
   Nonlinearities*, 1996, ch. 3): ``u + d sat(u / dead_zone_smoothing_v)``, which the dead
   band of half width ``d`` maps back to ``u`` wherever ``|u| >= smoothing``; the smoothing
@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING, Literal
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, slots
 from edmsim.components.controllers import pid
+from edmsim.components.friction import FRICTION_LAWS
 from edmsim.components.nonlinearities import (
     SAT_ABOVE,
     SAT_BELOW,
@@ -136,11 +137,9 @@ G_BL, G_FS, G_FC, G_DZ = slots(GUARDS, "backlash_direction", "friction_speed", "
 def pack(params: SystemParams) -> tuple[float, ...]:
     c, fr, dz, m = params.controller, params.friction, params.dead_zone, params.motor
     assert isinstance(c, CompensatedPIDParams)
-    if c.friction_from_model:  # what the plant has (nothing when its friction is off)
+    if c.friction_from_model:  # the steady-state curve of the plant's friction law (nothing when it is off)
         on = fr.enabled
-        tc = fr.coulomb_torque_nm
-        ts = fr.breakaway_torque_nm if fr.stiction_enabled else fr.coulomb_torque_nm
-        ws = fr.stribeck_velocity_rad_s if fr.stiction_enabled and fr.stribeck_enabled else math.inf
+        tc, ts, ws = FRICTION_LAWS[fr.kind].steady_state(fr)
     else:
         on, tc, ts, ws = True, c.coulomb_torque_nm, c.breakaway_torque_nm, c.stribeck_velocity_rad_s
     width = (dz.half_width_v if dz.enabled else 0.0) if c.dead_zone_from_model else c.dead_zone_half_width_v

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from edmsim.components.friction import FRICTION_LAWS
 from edmsim.config.blocks import SystemParams
 from edmsim.studies.fit.spec import COMMAND, DataSet, FitSpec, _signal_names
 
@@ -64,7 +65,7 @@ def mechanical_time_constant_s(params: SystemParams) -> float:
 def breakaway_voltage_v(params: SystemParams) -> float:
     """``U_s = d + R T_s / K_t``: the drive input at which a stalled motor breaks away."""
     f = params.friction
-    torque = 0.0 if not f.enabled else f.breakaway_torque_nm if f.stiction_enabled else f.coulomb_torque_nm
+    torque = FRICTION_LAWS[f.kind].steady_state(f).breakaway_torque_nm if f.enabled else 0.0
     dead = params.dead_zone.half_width_v if params.dead_zone.enabled else 0.0
     return dead + params.motor.armature_resistance_ohm * torque / params.motor.torque_constant_nm_per_a
 

@@ -1,0 +1,73 @@
+"""The Karnopp friction law of eq. (3) (Karnopp, *J. Dyn. Sys. Meas. Control* 107, 1985):
+Coulomb friction, stiction and a Stribeck curve, with a true stuck state, the default law.
+
+Its kinetic torque is :func:`~edmsim.components.nonlinearities.kinetic_friction_nm`; its
+modes (sliding +, sliding -, stuck) and their guards (the slip speed, the breakaway margin)
+stay in :mod:`edmsim.components.servo_drive`, so the law declares no component of its own.
+They cannot move out: a stuck shaft sets the motor's acceleration to zero and its speed to
+zero at the located instant (a reset of the mechanical body's state), and the breakaway
+guard compares the friction with the torque the body applies to the shaft (``K_t i`` less
+the gear contact torque, plus the ram's weight and the guideway on a rigid drive), which
+only the body knows; a component sees and changes only its own states.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from edmsim.components.friction.stribeck import StribeckMap
+from edmsim.errors import ParameterError
+from edmsim.parameters.block import FrictionLawParams, _num, _rule
+
+__all__ = ["COMPONENT", "FrictionParams", "Params", "body_friction", "steady_state"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrictionParams(FrictionLawParams):
+    """Nonlinear motor-shaft friction, eq. (3): Coulomb, stiction and a Stribeck curve
+    (``kind = "karnopp"``, the default law).
+
+    With stiction the shaft has a true stuck state: at rest it stays exactly at rest while
+    the driving torque is below ``breakaway_torque_nm``. Without it, breakaway equals
+    Coulomb. The Stribeck curve blends breakaway into Coulomb with
+    ``exp(-(omega / stribeck_velocity_rad_s)**2)``.
+    """
+
+    kind: Literal["karnopp"] = field(default="karnopp", metadata=_rule(choices=("karnopp",)))
+    enabled: bool = True
+    coulomb_torque_nm: float = _num(ge=0)
+    stiction_enabled: bool = True
+    breakaway_torque_nm: float = _num(ge=0)
+    stribeck_enabled: bool = True
+    stribeck_velocity_rad_s: float = _num(gt=0)
+
+    def _check(self) -> None:
+        if self.stiction_enabled and self.breakaway_torque_nm < self.coulomb_torque_nm:
+            raise ParameterError(
+                f"friction.breakaway_torque_nm = {self.breakaway_torque_nm!r} is not allowed: "
+                f"it must be >= friction.coulomb_torque_nm ({self.coulomb_torque_nm!r})."
+            )
+
+
+Params = FrictionParams
+
+COMPONENT = None
+"""No component of its own: the servo drive's friction modes are the law's."""
+
+
+def body_friction(block: FrictionParams) -> tuple[float, float, float, float]:
+    """The dry friction the drive's stick-slip modes hold: ``(T_C, T_S, Stribeck on, omega_s)``
+    (switched-off friction packed as none; breakaway = Coulomb without stiction)."""
+    coulomb = block.coulomb_torque_nm if block.enabled else 0.0
+    breakaway = (block.breakaway_torque_nm if block.stiction_enabled else block.coulomb_torque_nm) if block.enabled else 0.0
+    return coulomb, breakaway, float(block.stiction_enabled and block.stribeck_enabled), block.stribeck_velocity_rad_s
+
+
+def steady_state(block: FrictionParams) -> StribeckMap:
+    """The curve a model-based compensation assumes: breakaway = Coulomb without stiction, and
+    without the Stribeck curve the level ``T_S`` at every speed."""
+    breakaway = block.breakaway_torque_nm if block.stiction_enabled else block.coulomb_torque_nm
+    speed = block.stribeck_velocity_rad_s if block.stiction_enabled and block.stribeck_enabled else math.inf
+    return StribeckMap(block.coulomb_torque_nm, breakaway, speed)
