@@ -146,7 +146,7 @@ def block_classes(section: str) -> tuple[type[_Block], ...]:
 
 def block_fields(section: str) -> dict[str, dataclasses.Field[Any]]:
     """The fields a path ``section.field`` may name; for a section with kinds, those of any kind."""
-    return {f.name: f for cls in block_classes(section) for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    return {f.name: f for cls in block_classes(section) for f in dataclasses.fields(cls)}
 
 
 def kind_class(section: str, kind: Any) -> type[_Block]:

@@ -1,7 +1,8 @@
 """What every parameter field means: one table of meaning, SI unit, typical range and source.
 
 Every field of every parameter block (:mod:`edmsim.config.blocks`, each controller kind's block
-in :mod:`edmsim.components.controllers` and each friction law's in :mod:`edmsim.components.friction`) has one entry, keyed by its dotted path
+in :mod:`edmsim.components.controllers` and each friction law's in :mod:`edmsim.components.friction`)
+has one entry, keyed by its dotted path
 (``"motor.armature_resistance_ohm"``). The table feeds the comments of ``edmsim params``,
 ``help()`` on each block, ``edmsim params --explain NAME``, the documentation pages and the
 plausibility check (:class:`PlausibilityWarning`).
@@ -119,17 +120,18 @@ _TABLE: dict[str, tuple[str, tuple[float, float] | None, str]] = {
         "contact, over contact radii of 3 mm to 10 mm",
     ),
     "friction.bristle_stiffness_nm_per_rad": (
-        "LuGre bristle stiffness σ0: the presliding torque per rad of bristle deflection z (kind 'lugre')", (1.0, 1e3),
-        "chosen: presliding displacements T_S / σ0 of 3 µrad to 3 mrad at 3 mN·m, the micrometre presliding of "
+        "LuGre bristle stiffness sigma_0: the presliding torque per rad of bristle deflection z (kind 'lugre')",
+        (1.0, 1e3),
+        "chosen: presliding displacements T_S / sigma_0 of 3 µrad to 3 mrad at 3 mN·m, the micrometre presliding of "
         "steel contacts (Armstrong-Hélouvry et al. 1994) at contact radii of mm",
     ),
     "friction.bristle_damping_nm_s_per_rad": (
-        "LuGre bristle damping σ1 on dz/dt (kind 'lugre')", (3e-5, 0.1),
-        "chosen: presliding damping ratios σ1 / (2 sqrt(σ0 J)) of 0.01 to 1 for the rotor over σ0's range "
-        "(Canudas de Wit et al. 1995 take σ1 = sqrt(σ0 m), a ratio of 0.5)",
+        "LuGre bristle damping sigma_1 on dz/dt (kind 'lugre')", (3e-5, 0.1),
+        "chosen: presliding damping ratios sigma_1 / (2 sqrt(sigma_0 J)) of 0.01 to 1 for the rotor over "
+        "sigma_0's range (Canudas de Wit et al. 1995 take sigma_1 = sqrt(sigma_0 m), a ratio of 0.5)",
     ),
     "friction.viscous_friction_nm_s_per_rad": (
-        "LuGre viscous friction σ2 ω, added to the motor's B (kind 'lugre')", (1e-8, 1e-3),
+        "LuGre viscous friction sigma_2 ω, added to the motor's B (kind 'lugre')", (1e-8, 1e-3),
         "as motor.viscous_friction_nm_s_per_rad",
     ),
     # dead zone, Fig. 5

@@ -61,7 +61,8 @@ def body_friction(block: FrictionParams) -> tuple[float, float, float, float]:
     """The dry friction the drive's stick-slip modes hold: ``(T_C, T_S, Stribeck on, omega_s)``
     (switched-off friction packed as none; breakaway = Coulomb without stiction)."""
     coulomb = block.coulomb_torque_nm if block.enabled else 0.0
-    breakaway = (block.breakaway_torque_nm if block.stiction_enabled else block.coulomb_torque_nm) if block.enabled else 0.0
+    breakaway = block.breakaway_torque_nm if block.stiction_enabled else block.coulomb_torque_nm
+    breakaway = breakaway if block.enabled else 0.0
     return coulomb, breakaway, float(block.stiction_enabled and block.stribeck_enabled), block.stribeck_velocity_rad_s
 
 

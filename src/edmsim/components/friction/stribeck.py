@@ -20,7 +20,9 @@ class StribeckMap(NamedTuple):
 
 
 @jit
-def stribeck_torque_nm(speed_rad_s: float, coulomb_nm: float, breakaway_nm: float, stribeck_speed_rad_s: float) -> float:
+def stribeck_torque_nm(
+    speed_rad_s: float, coulomb_nm: float, breakaway_nm: float, stribeck_speed_rad_s: float
+) -> float:
     """The Stribeck curve's magnitude (Armstrong-Hélouvry, Dupont & Canudas de Wit 1994, eq. 3 of
     Lee et al. 2016): ``g(omega) = T_C + (T_S - T_C) exp(-(omega / omega_s)^2)``.
 
