@@ -19,7 +19,7 @@ from edmsim import SystemParams, lee2016, parse_config, to_toml
 from edmsim.cli import main
 from edmsim.components.controllers import CONTROLLERS
 from edmsim.components.process.equations import gap_for_ignition_delay_m, gap_voltage_v, ignition_delay_s
-from edmsim.config.blocks import BLOCKS, matched_control_gain_m_per_v
+from edmsim.config.blocks import BLOCKS, block_classes, matched_control_gain_m_per_v
 from edmsim.errors import ParameterError, PlausibilityWarning
 from edmsim.io.provenance import check_folder, write_provenance
 from edmsim.parameters.info import ParameterInfo, all_parameter_info, format_value, parameter_info
@@ -28,9 +28,8 @@ from edmsim.studies.sweep import load_sweep_spec
 
 def _all_fields() -> dict[str, dataclasses.Field[object]]:
     fields: dict[str, dataclasses.Field[object]] = {}
-    for section, cls in BLOCKS.items():
-        classes = [module.Params for module in CONTROLLERS.values()] if section == "controller" else [cls]
-        for block in classes:
+    for section in BLOCKS:
+        for block in block_classes(section):  # every kind's block where a kind chooses it
             fields.update({f"{section}.{f.name}": f for f in dataclasses.fields(block)})  # type: ignore[arg-type]
     return fields
 
@@ -152,8 +151,7 @@ def test_the_toml_says_kc_is_fixed_and_gives_the_matched_value(preset: SystemPar
 
 
 def test_help_on_each_block_lists_every_field_with_its_unit_and_range() -> None:
-    classes = [cls for section, cls in BLOCKS.items() if section != "controller"]
-    for cls in [*classes, *(module.Params for module in CONTROLLERS.values())]:
+    for cls in [cls for section in BLOCKS for cls in block_classes(section)]:
         doc = pydoc.render_doc(cls, renderer=pydoc.plaintext)
         assert "Parameters" in doc
         for f in dataclasses.fields(cls):

@@ -146,7 +146,7 @@ def test_every_numeric_and_boolean_field_has_a_physical_rule_here(preset: System
             covered |= {"sparking_frequency", "model"}
         if section == "pulse":
             covered |= {"delay_law"}
-        if section == "controller":
+        if section in ("controller", "friction"):
             covered |= {"kind"}
         if section == "solver":
             covered |= {"method"}

@@ -42,7 +42,7 @@ from sphinx.util.nodes import nested_parse_with_titles
 import edmsim
 from edmsim.components.base import Component
 from edmsim.components.controllers import CONTROLLERS
-from edmsim.config.blocks import BLOCKS, SystemParams
+from edmsim.config.blocks import BLOCKS, SystemParams, kinds
 from edmsim.errors import ParameterError
 from edmsim.parameters.block import _describe
 from edmsim.parameters.info import format_range, parameter_info
@@ -71,11 +71,18 @@ def controller_kind(module: ModuleType) -> str | None:
     return next((kind for kind, registered in CONTROLLERS.items() if registered is module), None)
 
 
+def friction_law(module: ModuleType) -> str | None:
+    """The ``friction.kind`` a module is registered under, or None for other components."""
+    return next((kind for kind, registered in kinds("friction").items() if registered is module), None)
+
+
 def preset_for(module: ModuleType) -> SystemParams:
-    """The preset, with the module's controller kind when it is a controller."""
+    """The preset, with the module's controller kind when it is a controller, its friction law when it is one."""
     params = edmsim.get_preset(PRESET)
-    kind = controller_kind(module)
-    return params if kind is None or kind == params.controller.kind else params.with_values({"controller.kind": kind})
+    for section, kind in (("controller", controller_kind(module)), ("friction", friction_law(module))):
+        if kind is not None and kind != getattr(params, section).kind:
+            params = params.with_values({f"{section}.kind": kind})
+    return params
 
 
 def field_paths(params: SystemParams) -> Iterator[tuple[str, dataclasses.Field[Any]]]:
@@ -104,12 +111,13 @@ def reads(component: Component, params: SystemParams) -> list[str]:
     """The parameter paths whose change changes what ``component`` packs from ``params``.
 
     Each field is changed alone to a few valid other values (a value the parameter checks
-    refuse is skipped); ``controller.kind`` is left alone, a kind is a different block.
+    refuse is skipped); a ``kind`` (of the controller, of the friction law) is left alone, a
+    kind is a different block.
     """
     base = component.packed(params)
     found = []
     for path, f in field_paths(params):
-        if path == "controller.kind":
+        if path.endswith(".kind"):
             continue
         value = getattr(getattr(params, path.split(".")[0]), f.name)
         for candidate in _candidates(path, value, f):
@@ -378,17 +386,16 @@ class ParametersDirective(GeneratedDirective):
         preset = edmsim.get_preset(PRESET)
         lines: list[str] = []
         for section, cls in BLOCKS.items():
-            if section == "controller":
-                continue
-            lines += heading(f"[{section}]")
-            lines += block_lines(cls, self.env)
-            lines += parameter_entries(preset, [f"{section}.{f.name}" for f in dataclasses.fields(cls)], read_by)
-        for kind, module in CONTROLLERS.items():
-            params = preset_for(module)
-            lines += heading(f"[controller] kind = \"{kind}\"")
-            lines += block_lines(module.Params, self.env)
-            lines += parameter_entries(params, [f"controller.{f.name}" for f in dataclasses.fields(module.Params)],
-                                       read_by)
+            if not kinds(section):
+                lines += heading(f"[{section}]")
+                lines += block_lines(cls, self.env)
+                lines += parameter_entries(preset, [f"{section}.{f.name}" for f in dataclasses.fields(cls)], read_by)
+            for kind, module in kinds(section).items():  # a block per kind (controller kinds, friction laws)
+                params = preset.with_values({f"{section}.kind": kind})
+                lines += heading(f"[{section}] kind = \"{kind}\"")
+                lines += block_lines(module.Params, self.env)
+                fields = [f"{section}.{f.name}" for f in dataclasses.fields(module.Params)]
+                lines += parameter_entries(params, fields, read_by)
         return self.parse(lines)
 
 
