@@ -8,13 +8,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+import warnings
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 import edmsim
-from edmsim import ParameterError, SystemParams
+from edmsim import ParameterError, PlausibilityWarning, SystemParams
 from edmsim.components.controllers import compensated_pid
 from edmsim.components.friction import lugre
 from edmsim.components.friction.lugre import bristle_rate_rad_s, friction_torque_nm
@@ -57,30 +58,42 @@ def test_the_drive_in_steady_open_loop_motion_feels_the_stribeck_map(params: Sys
     balance ``K_t i = (B_m + B_s / n^2) w + T_f`` closes with it: the law is wired to the shaft."""
     m, d = params.motor, params.drivetrain
     b_eq = m.viscous_friction_nm_s_per_rad + d.screw_viscous_friction_nm_s_per_rad / d.gear_ratio**2
-    for volts in (0.9, 1.5, 6.0):
-        run = edmsim.simulate(params.with_values({"experiment.open_loop_voltage_v": volts}), "open-loop")
+    for volts in (1.0, 1.5, 6.0):  # 0.5 s: 30 mechanical time constants, the transient gone to 1e-13
+        steady = params.with_values({"experiment.open_loop_voltage_v": volts, "experiment.open_loop_duration_s": 0.5})
+        run = edmsim.simulate(steady, "open-loop")
         speed, current, torque = run["motor_speed_rad_s"][-1], run["current_a"][-1], run["friction_torque_nm"][-1]
         assert torque == pytest.approx(_stribeck_nm(params.friction, speed), rel=1e-6), volts  # type: ignore[arg-type]
         assert m.torque_constant_nm_per_a * current == pytest.approx(b_eq * speed + torque, rel=1e-5), volts
 
 
 def _held_open_loop(params: SystemParams, torque_nm: float) -> edmsim.SimulationResult:
-    """The open loop under the voltage whose stalled current gives ``torque_nm`` on the shaft."""
+    """The open loop under the voltage whose stalled current gives ``torque_nm`` on the shaft
+    (below the typical range of the step voltage, which warns)."""
     m = params.motor
     volts = params.dead_zone.half_width_v + torque_nm * m.armature_resistance_ohm / m.torque_constant_nm_per_a
-    return edmsim.simulate(params.with_values({"experiment.open_loop_voltage_v": volts}), "open-loop")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PlausibilityWarning)
+        return edmsim.simulate(params.with_values({"experiment.open_loop_voltage_v": volts}), "open-loop")
 
 
 def test_below_breakaway_the_shaft_deflects_like_a_spring_and_does_not_slide(params: SystemParams) -> None:
+    """At rest the bristles hold the torque, ``sigma_0 z = T``; the shaft's displacement tends to
+    the spring's ``T / sigma_0`` as ``T / T_S`` goes to 0 (its excess is first order in it), the
+    shaft stays put below breakaway and slides above it."""
     fr = params.friction
     assert isinstance(fr, lugre.LuGreParams)
     sigma0 = fr.bristle_stiffness_nm_per_rad
-    small = 0.05 * fr.breakaway_torque_nm
-    run = _held_open_loop(params, small)
-    angle = run["motor_angle_rad"]
-    assert angle[-1] == pytest.approx(small / sigma0, rel=0.06)  # the spring's T / sigma_0
-    assert np.max(np.abs(angle)) < 2.0 * small / sigma0  # bounded: an underdamped spring overshoots by < 100 %
-    assert abs(run["motor_speed_rad_s"][-1]) < 1e-9
+    excess = {}
+    for fraction in (0.01, 0.05):
+        torque = fraction * fr.breakaway_torque_nm
+        run = _held_open_loop(params, torque)
+        angle = run["motor_angle_rad"]
+        assert run["bristle_deflection_rad"][-1] == pytest.approx(torque / sigma0, rel=1e-6)
+        assert abs(run["motor_speed_rad_s"][-1]) < 1e-9
+        assert np.max(np.abs(angle)) < 2.0 * torque / sigma0  # bounded: an underdamped spring overshoots < 100 %
+        excess[fraction] = angle[-1] / (torque / sigma0) - 1.0
+        assert 0.0 < excess[fraction] < 2.0 * fraction
+    assert excess[0.01] / excess[0.05] == pytest.approx(0.2, abs=0.03)
     held = _held_open_loop(params, 0.9 * fr.coulomb_torque_nm)  # still below breakaway: held, not sliding
     angle = held["motor_angle_rad"]
     half = len(angle) // 2
@@ -104,26 +117,28 @@ def _loop_work_j(params: SystemParams, amplitude_nm: float, frequency_hz: float)
                 torque * speed]
 
     period = 1.0 / frequency_hz
-    sol = solve_ivp(rhs, (0.0, 3.0 * period), [0.0, 0.0, 0.0, 0.0], method="Radau", rtol=1e-9,
+    sol = solve_ivp(rhs, (0.0, 3.0 * period), [0.0, 0.0, 0.0, 0.0], method="LSODA", rtol=1e-9,
                     atol=[1e-14, 1e-12, 1e-14, 1e-16], dense_output=True)
     assert sol.success
     return float(sol.sol(3.0 * period)[3] - sol.sol(2.0 * period)[3])
 
 
 def test_a_reversing_torque_traces_the_dissipative_presliding_hysteresis_loop(params: SystemParams) -> None:
-    """Quasi-static (g = T_S at these speeds, sigma_1 negligible), ``dz/dtheta = 1 -+ u`` with
-    ``u = sigma_0 z / T_S`` gives the loop's work ``4 (T_S^2 / sigma_0) (atanh(a) - a)`` for a
-    torque amplitude ``a T_S``: positive (the friction takes energy, the loop runs in the
-    dissipative sense), and rate-independent, where a linear spring-damper's would vanish."""
+    """Quasi-static (``g = T_S`` at these speeds), ``dz/dtheta = 1 -+ u`` with ``u = sigma_0 z /
+    T_S`` gives the loop's work ``4 (T_S^2 / sigma_0) (atanh(a) - a)`` for a torque amplitude
+    ``a T_S``: positive (the friction takes energy: the loop runs in the dissipative sense)
+    and rate-independent, where a linear spring-damper's would vanish with the rate. The
+    damping ``sigma_1`` adds work in proportion to the frequency, so the two slow loops,
+    extrapolated to zero frequency, give the quasi-static work."""
     fr = params.friction
     assert isinstance(fr, lugre.LuGreParams)
     amplitude = 0.8 * fr.coulomb_torque_nm
     a = amplitude / fr.breakaway_torque_nm
     analytic = 4.0 * fr.breakaway_torque_nm**2 / fr.bristle_stiffness_nm_per_rad * (math.atanh(a) - a)
     slow, slower = _loop_work_j(params, amplitude, 1.0), _loop_work_j(params, amplitude, 0.5)
-    assert slow > 0.0
-    assert slow == pytest.approx(analytic, rel=0.02)
-    assert slower == pytest.approx(slow, rel=0.02)
+    assert slow > slower > 0.0
+    assert slower == pytest.approx(slow, rel=0.02)  # rate-independent to 1 %: halving the rate keeps the loop
+    assert 2.0 * slower - slow == pytest.approx(analytic, rel=1e-3)
 
 
 def test_compensated_pid_reads_the_lugre_curve_and_its_servo_settles(params: SystemParams) -> None:
