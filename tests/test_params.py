@@ -348,4 +348,7 @@ def test_to_dict_has_every_section_and_field(preset: SystemParams) -> None:
     doc = preset.to_dict()
     assert set(doc) == set(BLOCKS)
     for name in BLOCKS:
-        assert set(doc[name]) == {f.name for f in dataclasses.fields(getattr(preset, name))}
+        fields = {f.name for f in dataclasses.fields(getattr(preset, name))}
+        if name == "friction":  # the default law writes no kind: a Karnopp file is what it was before the laws
+            fields.discard("kind")
+        assert set(doc[name]) == fields
