@@ -32,6 +32,7 @@ __all__ = [
     "SaturationParams",
     "BacklashParams",
     "DrivetrainParams",
+    "block_classes",
     "kind_class",
     "kinds",
     "ProcessParams",
