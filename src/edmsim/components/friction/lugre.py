@@ -106,6 +106,7 @@ COMPONENT = Component(
     outputs=("friction_torque_nm",),
     signals=SIGNALS,
 )
+"""The LuGre component, wired beside the servo drive: motor speed in, friction torque out."""
 
 
 def body_friction(block: LuGreParams) -> tuple[float, float, float, float]:
