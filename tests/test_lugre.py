@@ -190,3 +190,8 @@ def test_every_lugre_default_lies_inside_its_typical_range() -> None:
         typical = parameter_info(f"friction.{name}").typical
         if typical is not None and value != 0:
             assert typical[0] <= value <= typical[1], f"friction.{name} = {value}"
+
+
+def test_switching_the_law_back_to_karnopp_starts_from_its_defaults_the_presets(params: SystemParams) -> None:
+    back = params.with_values({"friction.kind": "karnopp"})
+    assert back.friction == edmsim.lee2016().friction

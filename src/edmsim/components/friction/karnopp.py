@@ -32,16 +32,17 @@ class FrictionParams(FrictionLawParams):
     With stiction the shaft has a true stuck state: at rest it stays exactly at rest while
     the driving torque is below ``breakaway_torque_nm``. Without it, breakaway equals
     Coulomb. The Stribeck curve blends breakaway into Coulomb with
-    ``exp(-(omega / stribeck_velocity_rad_s)**2)``.
+    ``exp(-(omega / stribeck_velocity_rad_s)**2)``. Defaults: the ``lee2016`` preset's (its
+    docstring says where they come from), so that a new ``kind = "karnopp"`` block starts there.
     """
 
     kind: Literal["karnopp"] = field(default="karnopp", metadata=_rule(choices=("karnopp",)))
     enabled: bool = True
-    coulomb_torque_nm: float = _num(ge=0)
+    coulomb_torque_nm: float = _num(ge=0, default=2.0e-3)
     stiction_enabled: bool = True
-    breakaway_torque_nm: float = _num(ge=0)
+    breakaway_torque_nm: float = _num(ge=0, default=3.0e-3)
     stribeck_enabled: bool = True
-    stribeck_velocity_rad_s: float = _num(gt=0)
+    stribeck_velocity_rad_s: float = _num(gt=0, default=5.0)
 
     def _check(self) -> None:
         if self.stiction_enabled and self.breakaway_torque_nm < self.coulomb_torque_nm:
