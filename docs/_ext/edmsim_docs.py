@@ -172,9 +172,11 @@ def shown(value: Any, unit: str) -> str:
     return quantity(float(value), unit) if math.isfinite(value) else str(value)
 
 
-def anchor(path: str, kind: str | None = None) -> str:
-    """The label of a parameter's entry on the Parameters page (a controller field's is per kind)."""
-    return f"parameter-{kind}-{path}" if path.startswith("controller.") and kind else f"parameter-{path}"
+def anchor(path: str, params: SystemParams) -> str:
+    """The label of a parameter's entry on the Parameters page (a field of a section with kinds,
+    the controller's or the friction law's, has one per kind: that of ``params``)."""
+    section = path.split(".", 1)[0]
+    return f"parameter-{getattr(params, section).kind}-{path}" if kinds(section) else f"parameter-{path}"
 
 
 def parameter_entries(
@@ -184,7 +186,6 @@ def parameter_entries(
     writes it), allowed values, typical range and its source. With ``read_by`` (the
     Parameters page) each entry gets its label and the components that read it; without,
     each path links to that entry."""
-    kind = params.controller.kind
     fields = dict(field_paths(params))
     lines: list[str] = []
     for path in paths:
@@ -195,9 +196,9 @@ def parameter_entries(
         if info.typical is not None:  # None: a switch or a choice, which "allowed" says
             facts.append(f"**typical:** {format_range(path, info.typical)} (source: {text(info.source)})")
         if read_by is None:
-            term = f":ref:`{path} <{anchor(path, kind)}>`"
+            term = f":ref:`{path} <{anchor(path, params)}>`"
         else:
-            lines += [f".. _{anchor(path, kind)}:", ""]
+            lines += [f".. _{anchor(path, params)}:", ""]
             term = f"``{path}``"
             readers_ = ", ".join(f":doc:`{doc}`" for doc in read_by.get(path, []))
             facts.append(f"**read by:** {readers_ or 'the experiment set-up (durations) and the solver'}")
