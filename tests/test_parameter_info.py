@@ -25,7 +25,7 @@ from edmsim import SystemParams, lee2016, parse_config, to_toml
 from edmsim.cli import main
 from edmsim.components.controllers import CONTROLLERS
 from edmsim.components.process.equations import gap_for_ignition_delay_m, gap_voltage_v, ignition_delay_s
-from edmsim.config.blocks import BLOCKS, all_parameter_info, matched_control_gain_m_per_v, parameter_info
+from edmsim.config.blocks import BLOCKS, all_parameter_info, block_classes, matched_control_gain_m_per_v, parameter_info
 from edmsim.config.explain import explain
 from edmsim.errors import ParameterError, PlausibilityWarning
 from edmsim.io.provenance import check_folder, write_provenance
@@ -36,12 +36,11 @@ from edmsim.studies.sweep import load_sweep_spec
 
 
 def _all_fields() -> list[tuple[str, dataclasses.Field[object]]]:
-    """(path, field) of every field of every block and of every controller kind (a field
-    that several kinds share comes once per kind)."""
+    """(path, field) of every field of every block, of every controller kind and of every
+    friction law (a field that several kinds share comes once per kind)."""
     fields = []
-    for section, cls in BLOCKS.items():
-        classes = [module.Params for module in CONTROLLERS.values()] if section == "controller" else [cls]
-        for block in classes:
+    for section in BLOCKS:
+        for block in block_classes(section):  # every kind's block where a kind chooses it
             fields += [(f"{section}.{f.name}", f) for f in dataclasses.fields(block)]  # type: ignore[arg-type]
     return fields
 
@@ -244,8 +243,7 @@ def test_the_toml_says_kc_is_fixed_and_gives_the_matched_value(preset: SystemPar
 
 
 def test_help_on_each_block_lists_every_field_with_its_unit_and_range() -> None:
-    classes = [cls for section, cls in BLOCKS.items() if section != "controller"]
-    for cls in [*classes, *(module.Params for module in CONTROLLERS.values())]:
+    for cls in [cls for section in BLOCKS for cls in block_classes(section)]:
         doc = pydoc.render_doc(cls, renderer=pydoc.plaintext)
         assert "Parameters" in doc
         for f in dataclasses.fields(cls):

@@ -15,13 +15,15 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any, ClassVar, Literal
 
 from edmsim.compiler.jit import python_function
+from edmsim.components.friction.karnopp import FrictionParams
 from edmsim.components.process import PROCESS_MODELS
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m, gap_voltage_v
 from edmsim.errors import ParameterError
-from edmsim.parameters.block import ControllerParams, _Block, choice, number, switch
+from edmsim.parameters.block import ControllerParams, FrictionLawParams, _Block, choice, number, switch
 from edmsim.parameters.info import ParameterInfo, field_info, unknown_path
 
 __all__ = [
@@ -31,7 +33,9 @@ __all__ = [
     "SaturationParams",
     "BacklashParams",
     "DrivetrainParams",
-    "controller_class",
+    "block_classes",
+    "kind_class",
+    "kinds",
     "ProcessParams",
     "PulseParams",
     "MotionParams",
@@ -89,52 +93,6 @@ class MotorParams(_Block):
         meaning="Viscous friction B of the motor shaft, eqs. (2)-(3) (linear, in the linear model too)",
         source=f"{_SERVO_MOTORS} (damping constant; CTMS 3.5e-6 N·m·s/rad)",
     )
-
-
-@dataclass(frozen=True, kw_only=True)
-class FrictionParams(_Block):
-    """Nonlinear motor-shaft friction, eq. (3): Coulomb, stiction and a Stribeck curve.
-
-    With stiction the shaft has a true stuck state: at rest it stays exactly at rest while
-    the driving torque is below ``breakaway_torque_nm``. Without it, breakaway equals
-    Coulomb. The Stribeck curve blends breakaway into Coulomb with
-    ``exp(-(omega / stribeck_velocity_rad_s)**2)``.
-    """
-
-    section: ClassVar[str] = "friction"
-    enabled: bool = switch(default=True, meaning="Nonlinear shaft friction (Coulomb, stiction, Stribeck) on")
-    coulomb_torque_nm: float = number(
-        ge=0, unit="N·m", typical=(1e-5, 0.05),
-        meaning="Coulomb friction torque T_C at the motor shaft, eq. (3)",
-        source=f"{_SERVO_MOTORS}: friction torque (no-load current times K_t), 0.1-5 % of stall torque",
-    )
-    stiction_enabled: bool = switch(
-        default=True,
-        meaning="Stiction on: a shaft at rest stays stuck while the driving torque is below the breakaway torque",
-    )
-    breakaway_torque_nm: float = number(
-        ge=0, unit="N·m", typical=(1e-5, 0.08),
-        meaning="Breakaway (static) friction torque T_S at the motor shaft, >= Coulomb",
-        source="friction literature (Armstrong-Hélouvry, Dupont & Canudas de Wit, Automatica 1994): static friction "
-               "1-2 times Coulomb, on the Coulomb range",
-    )
-    stribeck_enabled: bool = switch(
-        default=True,
-        meaning="Stribeck curve from breakaway to Coulomb on (else a step at zero speed)",
-    )
-    stribeck_velocity_rad_s: float = number(
-        gt=0, unit="rad/s", typical=(0.01, 30.0),
-        meaning="Stribeck velocity ω_s of exp(-(ω/ω_s)²) at the motor shaft",
-        source="friction literature (Armstrong-Hélouvry et al. 1994): Stribeck velocities of 1e-4 to 1e-1 m/s at the "
-               "contact, over contact radii of 3 mm to 10 mm",
-    )
-
-    def _check(self) -> None:
-        if self.stiction_enabled and self.breakaway_torque_nm < self.coulomb_torque_nm:
-            raise ParameterError(
-                f"friction.breakaway_torque_nm = {self.breakaway_torque_nm!r} is not allowed: "
-                f"it must be >= friction.coulomb_torque_nm ({self.coulomb_torque_nm!r})."
-            )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -245,13 +203,20 @@ class DrivetrainParams(_Block):
     )
 
 
-def block_fields(section: str) -> dict[str, dataclasses.Field[Any]]:
-    """The fields a path ``section.field`` may name; for the controller, those of any kind."""
+def kinds(section: str) -> dict[str, ModuleType]:
+    """The registry of a section whose block is chosen by its ``kind``: the controller kinds
+    (:mod:`edmsim.components.controllers`) and the friction laws
+    (:mod:`edmsim.components.friction`), each module with its block ``Params``; empty for
+    the other sections."""
     if section == "controller":
         from edmsim.components.controllers import CONTROLLERS
 
-        return {f.name: f for module in CONTROLLERS.values() for f in dataclasses.fields(module.Params)}
-    return {f.name: f for f in dataclasses.fields(BLOCKS[section])} if section in BLOCKS else {}
+        return CONTROLLERS
+    if section == "friction":
+        from edmsim.components.friction import FRICTION_LAWS
+
+        return FRICTION_LAWS
+    return {}
 
 
 def all_parameter_info() -> dict[str, ParameterInfo]:
@@ -287,15 +252,29 @@ def parameter_info(path: str) -> ParameterInfo:
     return info
 
 
-def controller_class(kind: Any) -> type[ControllerParams]:
-    """The parameter block of controller ``kind``, or a one-sentence error."""
-    from edmsim.components.controllers import CONTROLLERS
+def block_classes(section: str) -> tuple[type[_Block], ...]:
+    """Every block class of ``section``: one per kind where a kind chooses it, else its one block."""
+    registry = kinds(section)
+    if registry:
+        return tuple(module.Params for module in registry.values())
+    return (BLOCKS[section],) if section in BLOCKS else ()
 
-    if not isinstance(kind, str) or kind not in CONTROLLERS:
+
+def block_fields(section: str) -> dict[str, dataclasses.Field[Any]]:
+    """The fields a path ``section.field`` may name; for a section with kinds, those of any kind."""
+    return {f.name: f for cls in block_classes(section) for f in dataclasses.fields(cls)}
+
+
+def kind_class(section: str, kind: Any) -> type[_Block]:
+    """The parameter block of ``kind`` in ``section`` (a controller kind, a friction law), or a
+    one-sentence error."""
+    registry = kinds(section)
+    if not isinstance(kind, str) or kind not in registry:
         raise ParameterError(
-            f"controller.kind = {kind!r} is not allowed: choose one of {', '.join(map(repr, CONTROLLERS))}."
+            f"{section}.kind = {kind!r} is not allowed: choose one of {', '.join(map(repr, registry))}."
         )
-    return CONTROLLERS[kind].Params
+    cls: type[_Block] = registry[kind].Params
+    return cls
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -700,7 +679,7 @@ BLOCKS: dict[str, type[_Block]] = {
     cls.section: cls
     for cls in (
         MotorParams,
-        FrictionParams,
+        FrictionLawParams,
         DeadZoneParams,
         SaturationParams,
         BacklashParams,
@@ -723,7 +702,7 @@ class SystemParams:
     """The whole system: one block per section, as in the TOML file."""
 
     motor: MotorParams
-    friction: FrictionParams
+    friction: FrictionLawParams
     dead_zone: DeadZoneParams
     saturation: SaturationParams
     backlash: BacklashParams
@@ -778,20 +757,25 @@ class SystemParams:
         raise ParameterError(f"model = {name!r} is not allowed: choose 'linear' or 'nonlinear'.")
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        """Nested plain dict, section -> field -> value (the TOML layout)."""
-        return {name: dataclasses.asdict(getattr(self, name)) for name in BLOCKS}
+        """Nested plain dict, section -> field -> value (the TOML layout). The default friction
+        law writes no ``kind``, so a Karnopp file, and every digest of one, is what it was
+        before the laws had kinds."""
+        blocks = {name: dataclasses.asdict(getattr(self, name)) for name in BLOCKS}
+        if self.friction.kind == next(iter(kinds("friction"))):
+            del blocks["friction"]["kind"]
+        return blocks
 
     def block_class(self, section: str, kind: Any = None) -> type[_Block]:
-        """The block class of ``section``: the one in use, or for the controller that of ``kind``."""
-        if section == "controller" and kind is not None and kind != self.controller.kind:
-            return controller_class(kind)
+        """The block class of ``section``: the one in use, or for a section with kinds that of ``kind``."""
+        if kinds(section) and kind is not None and kind != getattr(self, section).kind:
+            return kind_class(section, kind)
         return type(getattr(self, section))
 
     def replace_block(self, section: str, values: dict[str, Any]) -> _Block:
-        """Block ``section`` with ``values`` changed; a new ``controller.kind`` starts from
-        that kind's defaults."""
-        kind = values.get("kind") if section == "controller" else None
-        if kind is not None and kind != self.controller.kind:
+        """Block ``section`` with ``values`` changed; a new ``kind`` (of the controller, of the
+        friction law) starts from that kind's defaults."""
+        kind = values.get("kind") if kinds(section) else None
+        if kind is not None and kind != getattr(self, section).kind:
             return self.block_class(section, kind)(**values)
         return getattr(self, section).replace(**values)
 

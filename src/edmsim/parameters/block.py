@@ -24,7 +24,10 @@ import numpy as np
 from edmsim.errors import ParameterError
 from edmsim.parameters.info import block_doc, check_plausible, field_info, unknown_path
 
-__all__ = ["SAMPLE_PERIOD", "ControllerParams", "NumberDoc", "choice", "controller_kind", "number", "switch"]
+__all__ = [
+    "SAMPLE_PERIOD", "ControllerParams", "FrictionLawParams", "NumberDoc", "choice", "controller_kind", "number",
+    "switch",
+]
 
 
 class NumberDoc(TypedDict):
@@ -170,3 +173,14 @@ SAMPLE_PERIOD: NumberDoc = {
     "source": "digital servo drives and CNC position loops: 10 µs to 10 ms",
 }
 """The documentation of every controller's ``sample_period_s`` (each kind chooses its rule and default)."""
+
+
+class FrictionLawParams(_Block):  # not a dataclass: each law's subclass declares its fields
+    """The ``[friction]`` block: each shaft friction law (``kind = "karnopp"``, the default,
+    or ``"lugre"``) has its own block, a subclass defined beside the law in
+    :mod:`edmsim.components.friction`. Every law has the switch ``enabled`` (off in the
+    linear model) and the steady-state (Stribeck) curve it reaches at constant speed."""
+
+    section: ClassVar[str] = "friction"
+    kind: str
+    enabled: bool

@@ -14,6 +14,7 @@ from functools import cache
 import numpy as np
 
 from edmsim.components import external_command, gap_sensor, servo_drive
+from edmsim.components.friction import friction_components
 from edmsim.components.process import PROCESS_MODELS
 from edmsim.config.blocks import SystemParams
 from edmsim.engine.session import SteppingSession
@@ -24,24 +25,26 @@ from edmsim.simulation.experiments import Model
 __all__ = ["Stepper", "stepping_system"]
 
 
-def stepping_system(experiment: str, process: str = "average") -> System:
+def stepping_system(experiment: str, process: str = "average", friction: str = "karnopp") -> System:
     """The system a :class:`Stepper` advances: ``servo`` (no workpiece) or ``edm``, there
-    with the EDM process model ``process`` (one of :data:`~edmsim.components.process.PROCESS_MODELS`)."""
+    with the EDM process model ``process`` (one of :data:`~edmsim.components.process.PROCESS_MODELS`),
+    and the friction law ``friction``."""
     if not isinstance(experiment, str) or experiment not in ("servo", "edm"):
         raise ParameterError(f"experiment = {experiment!r} is not allowed for stepping: choose 'servo' or 'edm'.")
     if not isinstance(process, str) or process not in PROCESS_MODELS:
         raise ParameterError(
             f"process = {process!r} is not allowed for stepping: choose one of {', '.join(map(repr, PROCESS_MODELS))}."
         )
-    return _stepping_system(experiment, process)
+    return _stepping_system(experiment, process, friction)
 
 
 @cache
-def _stepping_system(experiment: str, process: str) -> System:
+def _stepping_system(experiment: str, process: str, friction: str) -> System:
+    law = friction_components(friction)
     if experiment == "servo":
-        return System([servo_drive.COMPONENT, external_command.COMPONENT])
+        return System([servo_drive.COMPONENT, external_command.COMPONENT, *law])
     return System([servo_drive.COMPONENT, external_command.COMPONENT, PROCESS_MODELS[process].COMPONENT,
-                   gap_sensor.COMPONENT])
+                   gap_sensor.COMPONENT, *law])
 
 
 def _check_params(params: object) -> SystemParams:
@@ -79,7 +82,7 @@ class Stepper:
             raise ParameterError(
                 f"control_period_s = {control_period_s!r} is not allowed: it must be a finite number > 0."
             )
-        self.system = stepping_system(experiment)
+        self.system = stepping_system(experiment, friction=params.friction.kind)
         self.control_period_s = float(control_period_s)
         self._command = self.system.param_index("external_command.command_v")
         self.model: Model = model
