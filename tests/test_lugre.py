@@ -19,7 +19,7 @@ from edmsim import ParameterError, PlausibilityWarning, SystemParams
 from edmsim.components.controllers import compensated_pid
 from edmsim.components.friction import lugre
 from edmsim.components.friction.lugre import bristle_rate_rad_s, friction_torque_nm
-from edmsim.parameters.info import parameter_info
+from edmsim.config.blocks import parameter_info
 
 
 @pytest.fixture(scope="module")
