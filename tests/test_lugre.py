@@ -29,7 +29,7 @@ def params() -> SystemParams:
 
 
 def _slots(params: SystemParams) -> np.ndarray:
-    return np.array(lugre.pack(params), dtype=float)
+    return np.array(lugre.COMPONENT.packed(params), dtype=float)
 
 
 def _stribeck_nm(fr: lugre.LuGreParams, speed: float) -> float:
@@ -146,7 +146,7 @@ def test_compensated_pid_reads_the_lugre_curve_and_its_servo_settles(params: Sys
         "controller.kind": "compensated_pid", "friction.coulomb_torque_nm": 1.5e-3,
         "friction.breakaway_torque_nm": 4e-3, "friction.stribeck_velocity_rad_s": 2.0,
     })
-    slots = dict(zip(compensated_pid.PARAMS, compensated_pid.pack(changed), strict=True))
+    slots = compensated_pid.pack(changed)  # by name
     assert (slots["coulomb_nm"], slots["breakaway_nm"], slots["stribeck_rad_s"]) == (1.5e-3, 4e-3, 2.0)
     run = edmsim.simulate(changed, "servo")
     assert run.status == "success"

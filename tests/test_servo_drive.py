@@ -20,11 +20,11 @@ from edmsim.components.servo_drive import (
     AMP_RAIL_POS,
     BL_NEG,
     BL_POS,
+    COMPONENT,
     amplifier_across,
     amplifier_region,
     input_range_v,
     motor_voltage,
-    pack,
 )
 from edmsim.simulation.experiments import system_for
 
@@ -41,7 +41,7 @@ def test_dead_band_acts_on_the_input_and_the_rail_limits_the_terminal_voltage(
 ) -> None:
     """``v = sat(dz(u))`` with a 0.3 V dead band and a 24 V rail: the motor can get the whole
     supply (the old order, ``dz(sat(u))``, never gave more than 23.7 V)."""
-    assert motor_voltage(command_v, np.array(pack(preset))) == pytest.approx(terminal_v, abs=1e-12)
+    assert motor_voltage(command_v, np.array(COMPONENT.packed(preset))) == pytest.approx(terminal_v, abs=1e-12)
 
 
 def test_controllers_limit_the_command_at_the_input_range_and_the_motor_gets_the_full_rail(
@@ -66,7 +66,7 @@ def test_amplifier_regions_follow_each_other_along_the_command(preset: SystemPar
     """Sweeping the command from -30 V to +30 V crosses the regions in order (rail -, flank -,
     dead band, flank +, rail +, the absent ones left out), and each crossing's neighbour is the
     region the command enters."""
-    p = np.array(pack(preset.with_values({"dead_zone.enabled": dead_band, "saturation.enabled": rail})))
+    p = np.array(COMPONENT.packed(preset.with_values({"dead_zone.enabled": dead_band, "saturation.enabled": rail})))
     commands = np.linspace(-30.0, 30.0, 6001)
     regions = [amplifier_region(u, p) for u in commands]
     visited = [r for i, r in enumerate(regions) if i == 0 or r != regions[i - 1]]
@@ -92,7 +92,7 @@ def test_a_stale_amplifier_region_settles_in_one_switch(preset: SystemParams, co
     assert system.module.start(x, mode, mem, p, np.zeros(system.n_guards))
     u_cmd = dict(zip(system.wires, system.module._wires(0.0, x, mode, mem, p), strict=True))["voltage_cmd_v"]
     held = mode[system.mode_index("amplifier")]
-    assert held == amplifier_region(u_cmd, np.array(pack(params)))
+    assert held == amplifier_region(u_cmd, np.array(COMPONENT.packed(params)))
     for wrong in {AMP_LINEAR, AMP_DEAD, AMP_POS, AMP_NEG, AMP_RAIL_POS, AMP_RAIL_NEG} - {held}:
         mode[system.mode_index("amplifier")] = wrong
         system.module.transition(system.guard_index("amplifier"), 0.0, x, mode, mem, p)
@@ -104,7 +104,7 @@ def test_amplifier_mode_holds_the_static_law_at_every_sample(preset: SystemParam
     drives the motor is still ``v = sat(dz(u))`` at every output row of the nonlinear EDM run,
     which enters and leaves the dead band many times."""
     result = edmsim.simulate(preset.with_values({"process.model": "pulse", "experiment.edm_duration_s": 0.05}), "edm")
-    p = np.array(pack(preset))
+    p = np.array(COMPONENT.packed(preset))
     expected = np.array([motor_voltage(u, p) for u in result["voltage_cmd_v"]])
     assert np.max(np.abs(result["motor_voltage_v"] - expected)) < 1e-9
     changes = np.count_nonzero(np.diff(result["amplifier_mode"]))

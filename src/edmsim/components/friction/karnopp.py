@@ -30,6 +30,7 @@ from edmsim.parameters.block import FrictionLawParams, number, switch
 __all__ = ["COMPONENT", "KIND", "FrictionParams", "Params", "body_friction", "steady_state"]
 
 KIND = "karnopp"
+"""The law's name, the value of ``friction.kind``."""
 
 
 @dataclass(frozen=True, kw_only=True)

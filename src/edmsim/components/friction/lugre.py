@@ -43,6 +43,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["COMPONENT", "KIND", "LuGreParams", "Params", "body_friction", "steady_state"]
 
 KIND = "lugre"
+"""The law's name, the value of ``friction.kind``."""
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -20,19 +20,21 @@ COULOMB_TORQUE: NumberDoc = {
     "meaning": "Coulomb friction torque T_C at the motor shaft, eq. (3)",
     "source": f"{_SERVO_MOTORS}: friction torque (no-load current times K_t), 0.1-5 % of stall torque",
 }
+"""The documentation of every law's ``coulomb_torque_nm``."""
 BREAKAWAY_TORQUE: NumberDoc = {
     "unit": "N·m", "typical": (1e-5, 0.08),
     "meaning": "Breakaway (static) friction torque T_S at the motor shaft, >= Coulomb",
     "source": "friction literature (Armstrong-Hélouvry, Dupont & Canudas de Wit, Automatica 1994): static friction "
               "1-2 times Coulomb, on the Coulomb range",
 }
+"""The documentation of every law's ``breakaway_torque_nm``."""
 STRIBECK_VELOCITY: NumberDoc = {
     "unit": "rad/s", "typical": (0.01, 30.0),
     "meaning": "Stribeck velocity ω_s of exp(-(ω/ω_s)²) at the motor shaft",
     "source": "friction literature (Armstrong-Hélouvry et al. 1994): Stribeck velocities of 1e-4 to 1e-1 m/s at the "
               "contact, over contact radii of 3 mm to 10 mm",
 }
-"""The documentation of the Stribeck curve's fields, which every law shares."""
+"""The documentation of every law's ``stribeck_velocity_rad_s``."""
 
 
 def law_kind(kind: str) -> Any:
