@@ -33,6 +33,7 @@ from edmsim.reporting.report import MODELS, build_report, findings, format_metri
 from edmsim.simulation.experiments import EXPERIMENTS, Model, check_solver, recorded_signals
 from edmsim.simulation.experiments import simulate as run_experiment
 from edmsim.simulation.result import SimulationResult
+from edmsim.simulation.warm import warm_kernels
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -358,6 +359,7 @@ def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
     _clean(out)
     check_folder(out, system)
     results: dict[str, dict[str, SimulationResult]] = {}
+    warm_kernels(system, [(e, m) for e in EXPERIMENTS for m in MODELS], progress=True)
     for experiment in EXPERIMENTS:
         results[experiment] = {}
         for model in MODELS:

@@ -26,8 +26,8 @@ from edmsim.simulation.result import SimulationResult
 from edmsim.solver.status import STATUS_OK
 
 __all__ = [
-    "EXPERIMENTS", "FIG12_LEVEL_M", "Experiment", "ideal_open_loop_speed_rad_s", "recorded_signals", "simulate",
-    "system_for", "system_of",
+    "DURATION_FIELDS", "EXPERIMENTS", "FIG12_LEVEL_M", "Experiment", "ideal_open_loop_speed_rad_s", "recorded_signals",
+    "simulate", "system_for", "system_of",
 ]
 
 Model = Literal["linear", "nonlinear"]
@@ -46,6 +46,12 @@ _MOTION_COLUMNS = (
 )
 _PROCESS_COLUMNS = ("workpiece_position_m", "gap_m", "ignition_delay_s", "gap_voltage_v", "measured_gap_voltage_v")
 
+
+DURATION_FIELDS = {
+    "open-loop": "experiment.open_loop_duration_s", "servo": "experiment.servo_duration_s",
+    "edm": "experiment.edm_duration_s",
+}
+"""The parameter of each experiment's duration."""
 
 FIG12_LEVEL_M = 17.5e-6
 """The gap at which the paper reads its Fig. 12 times ("10 µs" linear, "about 90 µs" nonlinear)."""
@@ -201,10 +207,10 @@ def check_solver(params: SystemParams, experiment: str, solver: SolverParams) ->
     duration, interval = spec.duration_s(params), solver.output_interval_s
     rows = duration / interval
     if rows < 1.0 or abs(rows - round(rows)) > 1e-6 * rows or rows > 1e7:
-        field = {"open-loop": "open_loop_duration_s", "servo": "servo_duration_s", "edm": "edm_duration_s"}[experiment]
+        field = DURATION_FIELDS[experiment]
         raise ParameterError(
-            f"solver.output_interval_s = {interval!r} is not allowed with experiment.{field} = {duration!r}: the "
-            "duration must be a whole multiple of the output interval, with 1 to 10 million rows."
+            f"solver.output_interval_s = {interval!r} is not allowed with {field} = {duration!r}: the duration"
+            " must be a whole multiple of the output interval, with 1 to 10 million rows."
         )
 
 
