@@ -27,7 +27,7 @@ from edmsim.config.blocks import SystemParams
 from edmsim.engine.system import System
 from edmsim.simulation.experiments import DURATION_FIELDS, Model, simulate, system_of
 
-__all__ = ["kernel_functions", "warm_kernels"]
+__all__ = ["available_cores", "is_cached", "kernel_functions", "warm_kernels"]
 
 
 def kernel_functions(progress: bool) -> tuple[str, ...]:
@@ -60,8 +60,12 @@ def available_cores() -> int:
 def warm_kernels(params: SystemParams, runs: Iterable[tuple[str, Model]], *, progress: bool = False,
                  workers: int | None = None) -> int:
     """Compile the kernels of ``runs`` (``(experiment, model)`` pairs of ``params``) that the
-    cache lacks, each composition in a process of its own, at most ``workers`` (default:
-    the available cores) at a time; returns how many compositions were compiled so.
+    cache lacks, each composition in a process of its own, on ``workers`` cores (default:
+    the available ones); returns how many compositions were compiled so.
+
+    The processes run at once, up to two per core: the three compositions of ``edmsim
+    reproduce`` then share two cores evenly, where one process per core would leave one core
+    compiling two of them while the other idles.
 
     ``progress`` says how the runs will be made (:func:`kernel_functions`). Nothing is
     compiled ahead (0) when fewer than two compositions are missing or two processes cannot
@@ -82,7 +86,7 @@ def warm_kernels(params: SystemParams, runs: Iterable[tuple[str, Model]], *, pro
     largest_first = sorted(missing.values(), key=lambda job: -len(job[0].components))
     try:
         with ProcessPoolExecutor(
-            max_workers=min(workers, len(missing)), mp_context=multiprocessing.get_context("spawn"),
+            max_workers=min(2 * workers, len(missing)), mp_context=multiprocessing.get_context("spawn"),
             initializer=_use_folder, initargs=(folder.path,),
         ) as pool:
             futures = [pool.submit(_compile, job_params, experiment, model, progress, k == len(largest_first) - 1)
