@@ -28,6 +28,7 @@ from edmsim.reporting.report import MODELS, build_report, findings, format_metri
 from edmsim.simulation.experiments import EXPERIMENTS, Model, check_solver, recorded_signals
 from edmsim.simulation.experiments import simulate as run_experiment
 from edmsim.simulation.result import SimulationResult
+from edmsim.simulation.warm import warm_kernels
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -247,6 +248,7 @@ def reproduce(config: Path | None, preset: str | None, out: Path) -> None:
     system, source = load_params(config, preset)
     clean(out)
     check_folder(out, system)
+    warm_kernels(system, [(e, m) for e in EXPERIMENTS for m in MODELS], progress=True)
     results: dict[str, dict[str, SimulationResult]] = {}
     for experiment in EXPERIMENTS:
         results[experiment] = {}
