@@ -46,6 +46,7 @@ __all__ = [
     "block_fields",
     "parameter_info",
     "all_parameter_info",
+    "checked_params",
     "matched_control_gain_m_per_v",
 ]
 
@@ -804,6 +805,15 @@ class SystemParams:
                     raise unknown_path(f"{section}.{key}", valid, list(all_parameter_info()))
         changes: dict[str, Any] = {s: self.replace_block(s, kv) for s, kv in sections.items()}
         return dataclasses.replace(self, **changes)
+
+
+def checked_params(params: object) -> SystemParams:
+    """``params`` if it is a :class:`SystemParams`, else a one-sentence refusal."""
+    if not isinstance(params, SystemParams):
+        raise ParameterError(
+            f"params = {params!r:.80} has the wrong type: expected SystemParams, e.g. edmsim.lee2016()."
+        )
+    return params
 
 
 def matched_control_gain_m_per_v(params: SystemParams) -> float:

@@ -19,12 +19,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from edmsim.config.blocks import SystemParams
-from edmsim.errors import ParameterError, SimulationError
+from edmsim.config.blocks import checked_params
+from edmsim.errors import SimulationError
 from edmsim.solver import status as S
 
 if TYPE_CHECKING:  # pragma: no cover
-    from edmsim.config.blocks import SolverParams
+    from edmsim.config.blocks import SolverParams, SystemParams
     from edmsim.engine.system import System
 
 __all__ = ["RunSession", "SteppingSession"]
@@ -143,7 +143,7 @@ class SteppingSession(RunSession):
     """
 
     def __init__(self, system: System, params: SystemParams, held: Mapping[int, float] | None = None) -> None:
-        super().__init__(system, system.pack(_checked(params)), params.solver)
+        super().__init__(system, system.pack(checked_params(params)), params.solver)
         self._out = np.zeros((self.sel.size, 1))  # the signals at time_s, a column
         self._saved = (self.work.copy(), self.mode.copy(), self.mem.copy(), self.g.copy(), self._out.copy())
         self.reset(params, held)
@@ -151,7 +151,7 @@ class SteppingSession(RunSession):
     def reset(self, params: SystemParams, held: Mapping[int, float] | None = None) -> None:
         """Back to t = 0 with ``params`` (packed afresh into :attr:`p`, then the slots of
         ``held`` set, before the start's modes are settled)."""
-        self.params = _checked(params)
+        self.params = checked_params(params)
         self.p = self.system.pack(params)
         for slot, value in (held or {}).items():
             self.p[slot] = value
@@ -163,7 +163,7 @@ class SteppingSession(RunSession):
     def retune(self, params: SystemParams) -> None:
         """Go on with ``params`` from the present state (the modes and memory as they are):
         :attr:`p` and the tolerances are packed afresh; the caller sets its held inputs again."""
-        self.params = _checked(params)
+        self.params = checked_params(params)
         self.p[:] = self.system.pack(params)
         self.set_solver(params.solver)
 
@@ -199,9 +199,3 @@ class SteppingSession(RunSession):
     def state(self) -> dict[str, float]:
         """The continuous states, by name."""
         return dict(zip(self.system.state_names, (float(v) for v in self.work[0]), strict=True))
-
-
-def _checked(params: object) -> SystemParams:
-    if not isinstance(params, SystemParams):
-        raise ParameterError(f"params = {params!r:.80} has the wrong type: expected SystemParams.")
-    return params

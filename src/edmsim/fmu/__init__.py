@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from edmsim.components.process.equations import reference_voltage_v
-from edmsim.config.blocks import SystemParams, parameter_info
+from edmsim.config.blocks import SystemParams, checked_params, parameter_info
 from edmsim.engine.session import SteppingSession
 from edmsim.engine.system import System
 from edmsim.errors import ParameterError
@@ -200,8 +200,7 @@ class FmuModel:
     """
 
     def __init__(self, params: SystemParams, experiment: str) -> None:
-        if not isinstance(params, SystemParams):
-            raise ParameterError(f"params = {params!r:.80} has the wrong type: expected SystemParams.")
+        checked_params(params)
         self.experiment = experiment_spec(experiment).name
         self.base = params
         self.system: System = system_of(params, experiment)
@@ -330,8 +329,7 @@ def export_fmu(params: SystemParams, experiment: str, out: str | Path, *, fmi: i
     that import :mod:`edmsim.fmu.slaves` at run time. Raises :class:`ParameterError` for a bad
     experiment, FMI version or output name, or when ``pythonfmu``/``pythonfmu3`` is missing.
     """
-    if not isinstance(params, SystemParams):
-        raise ParameterError(f"params = {params!r:.80} has the wrong type: expected SystemParams.")
+    checked_params(params)
     experiment_spec(experiment)  # a known experiment, or one sentence
     if fmi not in (2, 3) or isinstance(fmi, bool):
         raise ParameterError(f"fmi = {fmi!r} is not allowed: choose 2 (FMI 2.0) or 3 (FMI 3.0).")

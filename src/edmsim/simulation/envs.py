@@ -36,7 +36,7 @@ from gymnasium import spaces
 from gymnasium.vector import VectorEnv
 
 from edmsim.components.servo_drive import input_range_v
-from edmsim.config.blocks import SystemParams
+from edmsim.config.blocks import SystemParams, checked_params
 from edmsim.config.presets import lee2016
 from edmsim.errors import ParameterError, SimulationError
 from edmsim.simulation.operating_point import OperatingPoint
@@ -123,8 +123,7 @@ class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
         time_limit_s: float = 2.0, short_circuit_penalty: float = 1.0, randomize: dict[str, float] | None = None,
     ) -> None:
         self.base = params if params is not None else lee2016()
-        if not isinstance(self.base, SystemParams):
-            raise ParameterError(f"params = {params!r:.80} has the wrong type: expected SystemParams.")
+        checked_params(self.base)
         self.randomize = _check_randomize(self.base, randomize)
         for name, value in (("target_depth_m", target_depth_m), ("time_limit_s", time_limit_s)):
             if not (_is_number(value) and np.isfinite(value) and value > 0):

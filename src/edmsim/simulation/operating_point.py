@@ -10,19 +10,9 @@ from edmsim.components.process.equations import (
     removal_rate_m3_s,
     sparking_frequency_hz,
 )
-from edmsim.config.blocks import SystemParams
-from edmsim.errors import ParameterError
+from edmsim.config.blocks import SystemParams, checked_params
 
-__all__ = ["OperatingPoint", "checked_params"]
-
-
-def checked_params(params: object) -> SystemParams:
-    """``params`` if it is a :class:`SystemParams`, else a one-sentence refusal."""
-    if not isinstance(params, SystemParams):
-        raise ParameterError(
-            f"params = {params!r:.80} has the wrong type: expected SystemParams, e.g. edmsim.lee2016()."
-        )
-    return params
+__all__ = ["OperatingPoint"]
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import numpy as np
 from edmsim.components import external_command, gap_sensor, servo_drive
 from edmsim.components.friction import friction_components
 from edmsim.components.process import PROCESS_MODELS
-from edmsim.config.blocks import SystemParams
+from edmsim.config.blocks import SystemParams, checked_params
 from edmsim.engine.session import SteppingSession
 from edmsim.engine.system import System
 from edmsim.errors import ParameterError
@@ -47,12 +47,6 @@ def _stepping_system(experiment: str, process: str, friction: str) -> System:
                    gap_sensor.COMPONENT, *law])
 
 
-def _check_params(params: object) -> SystemParams:
-    if not isinstance(params, SystemParams):
-        raise ParameterError(f"params = {params!r:.80} has the wrong type: expected SystemParams.")
-    return params
-
-
 class Stepper:
     """Advance ``params`` on ``experiment`` one ``control_period_s`` at a time.
 
@@ -77,7 +71,7 @@ class Stepper:
         self, params: SystemParams, experiment: str = "edm", *, control_period_s: float = 2e-4,
         model: Model = "nonlinear",
     ) -> None:
-        _check_params(params)
+        checked_params(params)
         if not (_is_number(control_period_s) and np.isfinite(control_period_s) and control_period_s > 0):
             raise ParameterError(
                 f"control_period_s = {control_period_s!r} is not allowed: it must be a finite number > 0."
@@ -102,7 +96,7 @@ class Stepper:
     def reset(self, params: SystemParams | None = None) -> dict[str, float]:
         """Back to t = 0 (with new ``params`` if given, on the stepper's ``model``); returns
         the signals at the start."""
-        self.session.reset(self.params if params is None else _check_params(params).model(self.model))
+        self.session.reset(self.params if params is None else checked_params(params).model(self.model))
         self._steps = 0
         return self.signals
 

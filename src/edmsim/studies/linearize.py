@@ -35,10 +35,10 @@ import numpy as np
 
 from edmsim.components.controllers.pid import PIDParams
 from edmsim.components.nonlinearities import backlash_play, dead_zone
-from edmsim.config.blocks import FrictionParams, SystemParams
+from edmsim.config.blocks import FrictionParams, SystemParams, checked_params
 from edmsim.errors import ParameterError, SimulationError
 from edmsim.simulation.experiments import experiment_spec, system_of
-from edmsim.simulation.operating_point import OperatingPoint, checked_params
+from edmsim.simulation.operating_point import OperatingPoint
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.engine.system import System
