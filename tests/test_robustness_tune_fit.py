@@ -20,7 +20,7 @@ from click.testing import Result
 from test_robustness_round2 import assert_one_sentence_error, invoke
 
 from edmsim import ParameterError, SystemParams, simulate
-from edmsim.components.servo_drive import input_range_v
+from edmsim.components.amplifier import input_range_v
 from edmsim.config.toml import to_toml
 from edmsim.errors import PlausibilityWarning
 from edmsim.studies.fit.spec import PLAUSIBLE_REACH, drive_reach, parse_fit_spec

@@ -20,6 +20,7 @@ from _support import (
 from scipy import signal
 
 from edmsim import SystemParams
+from edmsim.components.amplifier import input_range_v
 from edmsim.components.controllers.pid import IN_HOLD
 from edmsim.components.servo_drive import (
     BL_GAP,
@@ -29,7 +30,6 @@ from edmsim.components.servo_drive import (
     BL_UNLOADED_POS,
     FR_POS,
     FR_STUCK,
-    input_range_v,
 )
 from edmsim.simulation.experiments import system_for
 from edmsim.solver.status import STATUS_MAX_STEPS, STATUS_OK

@@ -11,8 +11,8 @@ from gymnasium.utils.env_checker import check_env
 
 import edmsim
 from edmsim import ParameterError, SystemParams
+from edmsim.components.amplifier import input_range_v
 from edmsim.components.process.equations import reference_voltage_v
-from edmsim.components.servo_drive import input_range_v
 from edmsim.simulation.envs import EDMGapEnv, EDMGapVectorEnv
 from edmsim.simulation.stepping import Stepper
 

@@ -1,14 +1,10 @@
-"""The servo drive, the plant: amplifier (the drive dead band of Fig. 5 on its input, then
-the supply rail), DC motor (eqs. 1-2), shaft friction (eq. 3: viscous, Coulomb, stiction,
-Stribeck), gear with elastic backlash (Fig. 6b), lead screw and ram (optionally with its
-weight and a Coulomb guideway friction), and the workpiece as an end stop: the input
-``stop_position_m`` is the electrode position ``z`` at which the (worn) electrode tip touches
-the workpiece, the surface ``w`` less the electrode's worn length (the EDM process provides it).
-
-Amplifier order: a real amplifier's rail limits the voltage at its *terminals*, so the dead
-band acts on the input and the rail comes last, ``v = sat(dz(u))``: the motor can get the
-whole supply. The controllers therefore limit their command at the input range
-:func:`input_range_v` (rail plus dead band), the largest input that still changes ``v``.
+"""The servo drive, the plant's mechanical body: DC motor (eqs. 1-2) driven by the terminal
+voltage ``motor_voltage_v`` of the :mod:`amplifier <edmsim.components.amplifier>`, shaft
+friction (eq. 3: viscous, Coulomb, stiction, Stribeck), gear with elastic backlash (Fig.
+6b), lead screw and ram (optionally with its weight and a Coulomb guideway friction), and
+the workpiece as an end stop: the input ``stop_position_m`` is the electrode position ``z``
+at which the (worn) electrode tip touches the workpiece, the surface ``w`` less the
+electrode's worn length (the EDM process provides it).
 
 Vertical axis (optional, ``drivetrain.gravity_acceleration_m_s2 > 0``): the ram's weight
 ``m g`` pulls the electrode towards the workpiece, a torque ``m g p / 2 pi`` at the screw
@@ -18,8 +14,8 @@ ram, ``F p / 2 pi`` at the screw, with a true stuck state while the screw-side t
 below it; on a rigid drive it adds ``F p / (2 pi n)`` to the motor's dry friction.
 
 Motor, gear, screw and ram are one mechanical body whenever the gear is rigid or the shaft
-sticks, so their dynamics are one component; the static laws it uses (dead zone,
-saturation, friction curve) are the functions of :mod:`edmsim.components.nonlinearities`.
+sticks, so their dynamics are one component; the static laws it uses (the friction curve)
+are the functions of :mod:`edmsim.components.nonlinearities`.
 The shaft friction law is chosen by ``friction.kind`` (:mod:`edmsim.components.friction`):
 the Karnopp law's stick-slip modes are this component's (they reset and hold the body's
 speed), packed from the law's ``body_friction``; a law with a state of its own (LuGre) is a
@@ -27,18 +23,16 @@ component beside this one, whose torque arrives on the input ``friction_torque_n
 joins ``T_f`` in every mode that moves the shaft.
 
 Every jump of the dynamics is a mode change: the slip direction or the stuck state, the
-backlash gap or a contact side, the electrode free or on the workpiece; so is every kink of
-the amplifier (the command entering or leaving the dead band or the rail), so that no step
-straddles one (a kink there cost the pulse-level runs a third of their steps in rejections),
-and the contact's pushing-only clip: a flank still overlapped whose Kelvin-Voigt force
-``k (phi - b) + c dphi/dt`` would pull is *unloaded* (no torque) until that force pushes
-again. Inside a mode the right-hand side is smooth, so that the Rodas4 Jacobian's
-difference quotients never straddle the clip (they did while a separating gear held a
-nearly zero force, and Rodas4 then needed sub-microsecond steps).
+backlash gap or a contact side, the electrode free or on the workpiece (the amplifier's
+kinks are the amplifier's modes), and the contact's pushing-only clip: a flank still
+overlapped whose Kelvin-Voigt force ``k (phi - b) + c dphi/dt`` would pull is *unloaded*
+(no torque) until that force pushes again. Inside a mode the right-hand side is smooth, so
+that the Rodas4 Jacobian's difference quotients never straddle the clip (they did while a
+separating gear held a nearly zero force, and Rodas4 then needed sub-microsecond steps).
 Electrode position
 ``z = z0 - (p / 2 pi) theta_screw``: positive rotation feeds towards the workpiece.
 
-With the drive voltage ``v`` (the command saturated, then through the dead band), the
+With the terminal voltage ``v`` (the amplifier's output), the
 sliding friction ``T_f = sgn(omega_m) (T_C + (T_S - T_C) exp(-(omega_m / omega_s)^2))`` and
 the screw-side load inertia ``J_L = J_s + m (p / 2 pi)^2``:
 
@@ -66,7 +60,7 @@ import numpy as np
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
 from edmsim.components.friction import FRICTION_LAWS
-from edmsim.components.nonlinearities import dead_zone, kinetic_friction_nm, saturation
+from edmsim.components.nonlinearities import kinetic_friction_nm
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
@@ -75,13 +69,12 @@ PARAMS = (
     "armature_resistance_ohm", "armature_inductance_h", "torque_constant_nm_per_a", "back_emf_constant_v_s_per_rad",
     "rotor_inertia_kg_m2", "viscous_friction_nm_s_per_rad",
     "coulomb_torque_nm", "breakaway_torque_nm", "stribeck_on", "stribeck_velocity_rad_s",
-    "dead_zone_on", "dead_zone_half_width_v", "saturation_on", "voltage_limit_v",
     "backlash_on", "backlash_half_width_rad", "contact_stiffness_nm_per_rad", "contact_damping_nm_s_per_rad",
     "gear_ratio", "screw_inertia_kg_m2", "screw_viscous_friction_nm_s_per_rad", "screw_radius_m", "ram_mass_kg",
     "gravity_torque_nm", "guideway_torque_nm", "initial_electrode_position_m",
 )
 (
-    RA, LA, KT, KE, JM, BM, TC, TS, STRIBECK_ON, WS_STRIBECK, DZ_ON, DZ, SAT_ON, VLIM,
+    RA, LA, KT, KE, JM, BM, TC, TS, STRIBECK_ON, WS_STRIBECK,
     BL_ON, BL_B, BL_K, BL_C, N, JS, BS, R, MASS, TG, TGW, Z0,
 ) = slots(PARAMS, *PARAMS)
 
@@ -104,13 +97,11 @@ MODES = (
     Mode("backlash", ("rigid", "gap", "contact +", "contact -", "unloaded +", "unloaded -")),
     Mode("stop", ("no workpiece", "gap open", "on the workpiece")),
     Mode("guideway", ("free", "sliding +", "sliding -", "stuck")),
-    Mode("amplifier", ("linear", "dead band", "linear +", "linear -", "rail +", "rail -")),
 )
-M_FRICTION, M_BACKLASH, M_STOP, M_GUIDE, M_AMP = slots(MODES, "friction", "backlash", "stop", "guideway", "amplifier")
+M_FRICTION, M_BACKLASH, M_STOP, M_GUIDE = slots(MODES, "friction", "backlash", "stop", "guideway")
 FR_FREE, FR_POS, FR_NEG, FR_STUCK = 0, 1, 2, 3
 BL_RIGID, BL_GAP, BL_POS, BL_NEG, BL_UNLOADED_POS, BL_UNLOADED_NEG = 0, 1, 2, 3, 4, 5
 ST_NONE, ST_FREE, ST_BLOCKED = 0, 1, 2
-AMP_LINEAR, AMP_DEAD, AMP_POS, AMP_NEG, AMP_RAIL_POS, AMP_RAIL_NEG = 0, 1, 2, 3, 4, 5
 
 GUARDS = (
     Guard("friction", "slip speed (sliding) or breakaway margin (stuck)"),
@@ -120,17 +111,13 @@ GUARDS = (
           same_surface=True, kink=True),
     Guard("stop", "gap (free) or pushing force (on the workpiece)"),
     Guard("guideway", "screw slip speed (sliding) or guideway breakaway margin (stuck)"),
-    Guard("amplifier", "distance of the command to the edges of its amplifier region (dead band, rail)",
-          same_surface=True, kink=True),
 )
 N_GUARDS = len(GUARDS)
-G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_CONTACT, G_STOP, G_GUIDE, G_AMP = slots(
-    GUARDS, "friction", "backlash_pos", "backlash_neg", "contact_force", "stop", "guideway", "amplifier"
+G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_CONTACT, G_STOP, G_GUIDE = slots(
+    GUARDS, "friction", "backlash_pos", "backlash_neg", "contact_force", "stop", "guideway"
 )
 
 SIGNALS = (
-    Signal("voltage_cmd_v", "controller voltage command"),
-    Signal("motor_voltage_v", "voltage at the motor terminals"),
     Signal("current_a", "armature current"),
     Signal("motor_speed_rad_s", "motor speed"),
     Signal("motor_angle_rad", "motor angle"),
@@ -150,12 +137,11 @@ SIGNALS = (
     Signal("backlash_mode", "0 rigid, 1 gap, 2 contact +, 3 contact -, 4 unloaded +, 5 unloaded -"),
     Signal("stop_mode", "0 no workpiece, 1 gap open, 2 on the workpiece"),
     Signal("guideway_mode", "0 free, 1 sliding +, 2 sliding -, 3 stuck"),
-    Signal("amplifier_mode", "0 linear, 1 dead band, 2 linear +, 3 linear -, 4 rail +, 5 rail -"),
     Signal("short_circuit_time_s", "time on the workpiece so far, between the located contact and release instants"),
 )
 (
-    S_UCMD, S_UMOT, S_I, S_WM, S_THM, S_WS, S_Z, S_VZ, S_EIN, S_ECU, S_EFR, S_ECT, S_EIMP, S_EKIN, S_EMAG, S_EEL,
-    S_EPOT, S_FMODE, S_BMODE, S_SMODE, S_GMODE, S_AMODE, S_SHORT,
+    S_I, S_WM, S_THM, S_WS, S_Z, S_VZ, S_EIN, S_ECU, S_EFR, S_ECT, S_EIMP, S_EKIN, S_EMAG, S_EEL,
+    S_EPOT, S_FMODE, S_BMODE, S_SMODE, S_GMODE, S_SHORT,
 ) = slots(SIGNALS, *(s.name for s in SIGNALS))
 
 MEMORY = ("blocked_since_s", "blocked_time_s")
@@ -163,18 +149,10 @@ MEMORY = ("blocked_since_s", "blocked_time_s")
 C_SINCE, C_BLOCKED = slots(MEMORY, *MEMORY)
 
 
-def input_range_v(params: SystemParams) -> float:
-    """The amplifier's input range, at which the controllers limit their command: the rail
-    plus the dead band (the largest input that still changes the terminal voltage)."""
-    dz = params.dead_zone
-    return params.saturation.voltage_limit_v + (dz.half_width_v if dz.enabled else 0.0)
-
-
 def pack(params: SystemParams) -> dict[str, float]:
     """Parameter slots (switched-off blocks packed as off; the stick-slip friction from the law's
     ``body_friction``)."""
-    m, fr, dz, sat = params.motor, params.friction, params.dead_zone, params.saturation
-    bl, dt = params.backlash, params.drivetrain
+    m, fr, bl, dt = params.motor, params.friction, params.backlash, params.drivetrain
     return {
         "armature_resistance_ohm": m.armature_resistance_ohm,
         "armature_inductance_h": m.armature_inductance_h,
@@ -184,10 +162,6 @@ def pack(params: SystemParams) -> dict[str, float]:
         "viscous_friction_nm_s_per_rad": m.viscous_friction_nm_s_per_rad,
         **dict(zip(("coulomb_torque_nm", "breakaway_torque_nm", "stribeck_on", "stribeck_velocity_rad_s"),
                    FRICTION_LAWS[fr.kind].body_friction(fr), strict=True)),
-        "dead_zone_on": float(dz.enabled),
-        "dead_zone_half_width_v": dz.half_width_v,
-        "saturation_on": float(sat.enabled),
-        "voltage_limit_v": sat.voltage_limit_v,
         "backlash_on": float(bl.enabled),
         "backlash_half_width_rad": bl.half_width_rad,
         "contact_stiffness_nm_per_rad": bl.contact_stiffness_nm_per_rad,
@@ -213,7 +187,7 @@ COMPONENT = Component(
     modes=MODES,
     guards=GUARDS,
     memory=MEMORY,
-    inputs=(Input("voltage_cmd_v"), Input("stop_position_m", default=-math.inf),
+    inputs=(Input("motor_voltage_v"), Input("stop_position_m", default=-math.inf),
             Input("friction_torque_nm", default=0.0)),
     outputs=("electrode_position_m", "electrode_velocity_m_s", "on_workpiece", "motor_speed_rad_s",
              "backlash_deflection_rad"),
@@ -226,95 +200,6 @@ COMPONENT = Component(
 def electrode_position(x, p):
     """Electrode position ``z = z0 - (p / 2 pi) theta_screw`` (positive rotation feeds down)."""
     return p[Z0] - p[R] * x[THS]
-
-
-@jit
-def motor_voltage(u_cmd, p):
-    """Amplifier: the drive dead band (Fig. 5) on the input, then the supply rail at the
-    terminals, ``v = sat(dz(u))``."""
-    v = dead_zone(u_cmd, p[DZ]) if p[DZ_ON] > 0.5 else u_cmd
-    return saturation(v, p[VLIM]) if p[SAT_ON] > 0.5 else v
-
-
-@jit
-def amplifier_bounds(region, p):
-    """The command interval ``(low, high)`` of an amplifier region of :func:`motor_voltage`:
-    the dead band ``|u| <= dz``, the linear flanks up to the rail at ``dz + V_lim``, the rails
-    beyond (a block that is off has no edge there: infinite bounds)."""
-    dz = p[DZ] if p[DZ_ON] > 0.5 else 0.0
-    top = dz + p[VLIM] if p[SAT_ON] > 0.5 else math.inf
-    if region == AMP_DEAD:
-        return -dz, dz
-    if region == AMP_POS:
-        return dz, top
-    if region == AMP_NEG:
-        return -top, -dz
-    if region == AMP_RAIL_POS:
-        return top, math.inf
-    if region == AMP_RAIL_NEG:
-        return -math.inf, -top
-    return -top, top
-
-
-@jit
-def amplifier_region(u_cmd, p):
-    """The region of :func:`motor_voltage` that holds the command ``u_cmd`` (a command on an
-    edge belongs to the inner region)."""
-    dz = p[DZ] if p[DZ_ON] > 0.5 else 0.0
-    top = dz + p[VLIM] if p[SAT_ON] > 0.5 else math.inf
-    if u_cmd > top:
-        return AMP_RAIL_POS
-    if u_cmd < -top:
-        return AMP_RAIL_NEG
-    if p[DZ_ON] < 0.5:
-        return AMP_LINEAR
-    if u_cmd > dz:
-        return AMP_POS
-    if u_cmd < -dz:
-        return AMP_NEG
-    return AMP_DEAD
-
-
-@jit
-def amplifier_across(region, u_cmd, p):
-    """The region the command ``u_cmd`` has left ``region`` for: the one that holds it, or, if
-    it sits a rounding error short of the edge it is crossing (at a located instant), the one
-    beyond the edge of ``region`` nearer to it."""
-    holding = amplifier_region(u_cmd, p)
-    if holding != region:
-        return holding
-    low, high = amplifier_bounds(region, p)
-    up = high - u_cmd < u_cmd - low
-    flank = p[DZ_ON] > 0.5
-    if region == AMP_RAIL_NEG:
-        return AMP_NEG if flank else AMP_LINEAR
-    if region == AMP_RAIL_POS:
-        return AMP_POS if flank else AMP_LINEAR
-    if region == AMP_POS:
-        return AMP_RAIL_POS if up else AMP_DEAD
-    if region == AMP_NEG:
-        return AMP_DEAD if up else AMP_RAIL_NEG
-    if region == AMP_DEAD:
-        return AMP_POS if up else AMP_NEG
-    return AMP_RAIL_POS if up else AMP_RAIL_NEG
-
-
-@jit
-def amplifier_voltage(u_cmd, m, p):
-    """:func:`motor_voltage` with the region of the amplifier mode held, so that its kinks
-    (the dead band's and the rail's edges) are mode changes and no step straddles one."""
-    region = m[M_AMP]
-    if region == AMP_DEAD:
-        return 0.0
-    if region == AMP_POS:
-        return u_cmd - p[DZ]
-    if region == AMP_NEG:
-        return u_cmd + p[DZ]
-    if region == AMP_RAIL_POS:
-        return p[VLIM]
-    if region == AMP_RAIL_NEG:
-        return -p[VLIM]
-    return u_cmd
 
 
 @jit
@@ -392,10 +277,9 @@ def outputs(t, x, m, c, p):
 
 
 @inline
-def derivatives(t, x, m, c, p, u_cmd, w, t_law, dx):
+def derivatives(t, x, m, c, p, v, w, t_law, dx):
     """Eqs. (1)-(3) and the drivetrain in the current mode, with the energy accounts; ``t_law``
     is the friction law's own torque on the motor shaft (the input ``friction_torque_nm``)."""
-    v = amplifier_voltage(u_cmd, m, p)
     i = x[I]
     wm = x[WM]
     n = p[N]
@@ -446,13 +330,10 @@ def derivatives(t, x, m, c, p, u_cmd, w, t_law, dx):
 
 
 @inline
-def guards(t, x, m, c, p, u_cmd, w, t_law, g):
-    """Slip speed or breakaway margin, backlash flanks, gap or pushing force, amplifier edges."""
+def guards(t, x, m, c, p, v, w, t_law, g):
+    """Slip speed or breakaway margin, backlash flanks, gap or pushing force."""
     for k in range(N_GUARDS):
         g[k] = 1.0
-    low, high = amplifier_bounds(m[M_AMP], p)
-    if not (math.isinf(low) and math.isinf(high)):
-        g[G_AMP] = min(u_cmd - low, high - u_cmd)
     fm = m[M_FRICTION]
     rigid = m[M_BACKLASH] == BL_RIGID
     blocked = m[M_STOP] == ST_BLOCKED
@@ -515,7 +396,7 @@ def _touch(x, p, w):
 
 
 @jit
-def transition(k, t, x, m, c, p, u_cmd, w, t_law):
+def transition(k, t, x, m, c, p, v, w, t_law):
     """The mode change of guard ``k`` at a located crossing, with its state resets."""
     if k == G_FRICTION:
         fm = m[M_FRICTION]
@@ -558,16 +439,14 @@ def transition(k, t, x, m, c, p, u_cmd, w, t_law):
         else:
             m[M_STOP] = ST_FREE
             c[C_BLOCKED] += t - c[C_SINCE]
-    elif k == G_AMP:
-        m[M_AMP] = amplifier_across(m[M_AMP], u_cmd, p)
 
 
 @jit
-def initialise(t, x, m, c, p, u_cmd, w, t_law):
+def initialise(t, x, m, c, p, v, w, t_law):
     """A shaft at rest with dry friction starts stuck (on a rigid drive the guideway's counts
     as the motor's); the gear in the middle of its backlash; with backlash the screw has its
     own guideway mode; the stop free when there is a workpiece (a finite surface position),
-    with no time on it yet; the amplifier in the region of the command."""
+    with no time on it yet."""
     m[M_BACKLASH] = BL_GAP if p[BL_ON] > 0.5 else BL_RIGID
     if motor_breakaway(m, p) > 0.0:
         m[M_FRICTION] = FR_STUCK if x[WM] == 0.0 else (FR_POS if x[WM] > 0.0 else FR_NEG)
@@ -579,14 +458,11 @@ def initialise(t, x, m, c, p, u_cmd, w, t_law):
         m[M_GUIDE] = FR_FREE
     m[M_STOP] = ST_NONE if math.isinf(w) else ST_FREE
     c[C_SINCE], c[C_BLOCKED] = 0.0, 0.0
-    m[M_AMP] = amplifier_region(u_cmd, p)
 
 
 @inline
-def record(t, x, m, c, p, u_cmd, w, t_law, row):
+def record(t, x, m, c, p, v, w, t_law, row):
     """The signals of :data:`SIGNALS`."""
-    row[S_UCMD] = u_cmd
-    row[S_UMOT] = amplifier_voltage(u_cmd, m, p)
     row[S_I] = x[I]
     row[S_WM] = x[WM]
     row[S_THM] = x[THM]
@@ -611,5 +487,4 @@ def record(t, x, m, c, p, u_cmd, w, t_law, row):
     row[S_BMODE] = m[M_BACKLASH]
     row[S_SMODE] = m[M_STOP]
     row[S_GMODE] = m[M_GUIDE]
-    row[S_AMODE] = m[M_AMP]
     row[S_SHORT] = c[C_BLOCKED] + (t - c[C_SINCE] if m[M_STOP] == ST_BLOCKED else 0.0)

@@ -35,7 +35,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import VectorEnv
 
-from edmsim.components.servo_drive import input_range_v
+from edmsim.components.amplifier import input_range_v
 from edmsim.config.blocks import SystemParams, checked_params
 from edmsim.config.presets import lee2016
 from edmsim.errors import ParameterError, SimulationError

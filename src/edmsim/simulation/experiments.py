@@ -13,10 +13,10 @@ from dataclasses import dataclass
 from functools import cache
 from typing import Literal
 
-from edmsim.components import gap_sensor, position_reference, servo_drive, servo_motions, voltage_step
+from edmsim.components import gap_sensor, position_reference, servo_motions, voltage_step
 from edmsim.components.base import Component
 from edmsim.components.controllers import CONTROLLERS, controller_label
-from edmsim.components.friction import friction_components
+from edmsim.components.plant import with_plant
 from edmsim.components.process import PROCESS_MODELS
 from edmsim.components.process.equations import reference_gap_m
 from edmsim.config.blocks import SolverParams, SystemParams
@@ -122,15 +122,15 @@ class Experiment:
         """The components of this experiment's system, with the controller of kind ``controller``,
         the EDM process ``process``, with ``motions`` the servo motions between the gap
         sensor and the controller, and the friction law ``friction``'s component if it has one."""
-        parts = [servo_drive.COMPONENT, self.source]
+        parts = [self.source]
         if self.closed_loop:
             parts.append(CONTROLLERS[controller].COMPONENT)
         if self.has_workpiece:
             parts.append(PROCESS_MODELS[process].COMPONENT)
             if motions:
-                parts[1] = servo_motions.SENSOR_COMPONENT
+                parts[0] = servo_motions.SENSOR_COMPONENT
                 parts.append(servo_motions.COMPONENT)
-        return (*parts, *friction_components(friction))
+        return with_plant(parts, friction)
 
 
 EXPERIMENTS: dict[str, Experiment] = {

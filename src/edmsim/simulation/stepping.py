@@ -13,8 +13,8 @@ from functools import cache
 
 import numpy as np
 
-from edmsim.components import external_command, gap_sensor, servo_drive
-from edmsim.components.friction import friction_components
+from edmsim.components import external_command, gap_sensor
+from edmsim.components.plant import with_plant
 from edmsim.components.process import PROCESS_MODELS
 from edmsim.config.blocks import SystemParams, checked_params
 from edmsim.engine.session import SteppingSession
@@ -40,11 +40,8 @@ def stepping_system(experiment: str, process: str = "average", friction: str = "
 
 @cache
 def _stepping_system(experiment: str, process: str, friction: str) -> System:
-    law = friction_components(friction)
-    if experiment == "servo":
-        return System([servo_drive.COMPONENT, external_command.COMPONENT, *law])
-    return System([servo_drive.COMPONENT, external_command.COMPONENT, PROCESS_MODELS[process].COMPONENT,
-                   gap_sensor.COMPONENT, *law])
+    workpiece = (PROCESS_MODELS[process].COMPONENT, gap_sensor.COMPONENT) if experiment == "edm" else ()
+    return System(with_plant((external_command.COMPONENT, *workpiece), friction))
 
 
 class Stepper:

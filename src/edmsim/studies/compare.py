@@ -76,7 +76,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from edmsim.components.servo_drive import input_range_v
+from edmsim.components.amplifier import input_range_v
 from edmsim.config.blocks import SystemParams
 from edmsim.errors import ParameterError
 from edmsim.io.files import write_atomic, write_json

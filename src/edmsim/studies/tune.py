@@ -43,8 +43,8 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
+from edmsim.components.amplifier import input_range_v
 from edmsim.components.controllers import controller_label
-from edmsim.components.servo_drive import input_range_v
 from edmsim.config.blocks import SystemParams, block_fields
 from edmsim.config.spec_tables import spec_base, spec_integer, spec_model_and_base, spec_number, spec_table
 from edmsim.config.toml import read_toml, to_toml

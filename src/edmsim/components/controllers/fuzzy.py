@@ -40,10 +40,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
+from edmsim.components.amplifier import input_range_v
 from edmsim.components.base import Component, Input, Signal, State, slots
 from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME, filtered_difference
 from edmsim.components.nonlinearities import saturation
-from edmsim.components.servo_drive import input_range_v
 from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from edmsim.compiler.jit import jit
+from edmsim.components.amplifier import input_range_v
 from edmsim.components.base import Component, Guard, Input, Mode, State, slots
 from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME
 from edmsim.components.nonlinearities import saturation
-from edmsim.components.servo_drive import input_range_v
 from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, NumberDoc, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover

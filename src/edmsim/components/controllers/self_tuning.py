@@ -62,10 +62,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from edmsim.compiler.jit import inline, jit
+from edmsim.components.amplifier import input_range_v
 from edmsim.components.base import Component, Input, Signal, slots
 from edmsim.components.nonlinearities import saturation
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m
-from edmsim.components.servo_drive import input_range_v
 from edmsim.errors import ParameterError
 from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
+from edmsim.components.amplifier import input_range_v
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
 from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME, filtered_difference
 from edmsim.components.nonlinearities import (
@@ -32,7 +33,6 @@ from edmsim.components.nonlinearities import (
     unit_saturation_margin,
     unit_saturation_region,
 )
-from edmsim.components.servo_drive import input_range_v
 from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -34,7 +34,7 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from edmsim.components.servo_drive import input_range_v
+from edmsim.components.amplifier import input_range_v
 from edmsim.config.blocks import SystemParams
 from edmsim.config.spec_tables import spec_base, spec_entry, spec_integer, spec_model_and_base, spec_number, spec_table
 from edmsim.config.toml import open_regular, read_toml
