@@ -1,10 +1,11 @@
 """The servo drive, the plant's mechanical body: DC motor (eqs. 1-2) driven by the terminal
 voltage ``motor_voltage_v`` of the :mod:`amplifier <edmsim.components.amplifier>`, shaft
-friction (eq. 3: viscous, Coulomb, stiction, Stribeck), gear with elastic backlash (Fig.
-6b), lead screw and ram (optionally with its weight and a Coulomb guideway friction), and
-the workpiece as an end stop: the input ``stop_position_m`` is the electrode position ``z``
-at which the (worn) electrode tip touches the workpiece, the surface ``w`` less the
-electrode's worn length (the EDM process provides it).
+friction (eq. 3: viscous, Coulomb, stiction, Stribeck), gear with backlash (Fig. 6b, its
+contact law chosen by ``backlash.kind``), lead screw and ram (optionally with its weight and
+a Coulomb guideway friction), and the workpiece as an end stop: the input
+``stop_position_m`` is the electrode position ``z`` at which the (worn) electrode tip
+touches the workpiece, the surface ``w`` less the electrode's worn length (the EDM process
+provides it).
 
 Vertical axis (optional, ``drivetrain.gravity_acceleration_m_s2 > 0``): the ram's weight
 ``m g`` pulls the electrode towards the workpiece, a torque ``m g p / 2 pi`` at the screw
@@ -20,7 +21,11 @@ The shaft friction law is chosen by ``friction.kind`` (:mod:`edmsim.components.f
 the Karnopp law's stick-slip modes are this component's (they reset and hold the body's
 speed), packed from the law's ``body_friction``; a law with a state of its own (LuGre) is a
 component beside this one, whose torque arrives on the input ``friction_torque_nm`` and
-joins ``T_f`` in every mode that moves the shaft.
+joins ``T_f`` in every mode that moves the shaft. The gear contact law is chosen by
+``backlash.kind`` (:mod:`edmsim.components.gear`), packed from the law's ``body_contact``:
+``"elastic"`` (the Kelvin-Voigt contact below) or ``"ideal"`` (rigid contact: an impact at a
+flank resets both speeds to their common one, and in contact the bodies move as one, as the
+rigid gear does, until the constraint torque would pull; :mod:`edmsim.components.gear.ideal`).
 
 Every jump of the dynamics is a mode change: the slip direction or the stuck state, the
 backlash gap or a contact side, the electrode free or on the workpiece (the amplifier's
@@ -60,6 +65,7 @@ import numpy as np
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
 from edmsim.components.friction import FRICTION_LAWS
+from edmsim.components.gear import GEAR_LAWS
 from edmsim.components.nonlinearities import kinetic_friction_nm
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -70,12 +76,13 @@ PARAMS = (
     "rotor_inertia_kg_m2", "viscous_friction_nm_s_per_rad",
     "coulomb_torque_nm", "breakaway_torque_nm", "stribeck_on", "stribeck_velocity_rad_s",
     "backlash_on", "backlash_half_width_rad", "contact_stiffness_nm_per_rad", "contact_damping_nm_s_per_rad",
+    "rigid_contact",
     "gear_ratio", "screw_inertia_kg_m2", "screw_viscous_friction_nm_s_per_rad", "screw_radius_m", "ram_mass_kg",
     "gravity_torque_nm", "guideway_torque_nm", "initial_electrode_position_m",
 )
 (
     RA, LA, KT, KE, JM, BM, TC, TS, STRIBECK_ON, WS_STRIBECK,
-    BL_ON, BL_B, BL_K, BL_C, N, JS, BS, R, MASS, TG, TGW, Z0,
+    BL_ON, BL_B, BL_K, BL_C, RIGID_CONTACT, N, JS, BS, R, MASS, TG, TGW, Z0,
 ) = slots(PARAMS, *PARAMS)
 
 STATES = (
@@ -150,8 +157,8 @@ C_SINCE, C_BLOCKED = slots(MEMORY, *MEMORY)
 
 
 def pack(params: SystemParams) -> dict[str, float]:
-    """Parameter slots (switched-off blocks packed as off; the stick-slip friction from the law's
-    ``body_friction``)."""
+    """Parameter slots (switched-off blocks packed as off; the stick-slip friction from the
+    friction law's ``body_friction``, the gear slots from the gear law's ``body_contact``)."""
     m, fr, bl, dt = params.motor, params.friction, params.backlash, params.drivetrain
     return {
         "armature_resistance_ohm": m.armature_resistance_ohm,
@@ -162,10 +169,9 @@ def pack(params: SystemParams) -> dict[str, float]:
         "viscous_friction_nm_s_per_rad": m.viscous_friction_nm_s_per_rad,
         **dict(zip(("coulomb_torque_nm", "breakaway_torque_nm", "stribeck_on", "stribeck_velocity_rad_s"),
                    FRICTION_LAWS[fr.kind].body_friction(fr), strict=True)),
-        "backlash_on": float(bl.enabled),
-        "backlash_half_width_rad": bl.half_width_rad,
-        "contact_stiffness_nm_per_rad": bl.contact_stiffness_nm_per_rad,
-        "contact_damping_nm_s_per_rad": bl.contact_damping_nm_s_per_rad,
+        **dict(zip(("backlash_on", "backlash_half_width_rad", "contact_stiffness_nm_per_rad",
+                    "contact_damping_nm_s_per_rad", "rigid_contact"),
+                   GEAR_LAWS[bl.kind].body_contact(bl), strict=True)),
         "gear_ratio": dt.gear_ratio,
         "screw_inertia_kg_m2": dt.screw_inertia_kg_m2,
         "screw_viscous_friction_nm_s_per_rad": dt.screw_viscous_friction_nm_s_per_rad,
@@ -200,6 +206,13 @@ COMPONENT = Component(
 def electrode_position(x, p):
     """Electrode position ``z = z0 - (p / 2 pi) theta_screw`` (positive rotation feeds down)."""
     return p[Z0] - p[R] * x[THS]
+
+
+@jit
+def one_body(m, p):
+    """True while motor, gear, screw and ram move as one body: a rigid gear, or a flank of the
+    ideal (rigid-contact) gear law in contact."""
+    return m[M_BACKLASH] == BL_RIGID or (p[RIGID_CONTACT] > 0.5 and m[M_BACKLASH] in (BL_POS, BL_NEG))
 
 
 @jit
@@ -240,8 +253,8 @@ def load_inertia(p):
 @jit
 def applied_motor_torque(x, m, p):
     """Torque on the motor shaft other than its own friction (at rest): ``Kt i - T_c / n``;
-    on a rigid drive ``Kt i + T_g / n``, the ram's weight included."""
-    if m[M_BACKLASH] == BL_RIGID:
+    on one body (:func:`one_body`) ``Kt i + T_g / n``, the ram's weight included."""
+    if one_body(m, p):
         return p[KT] * x[I] + p[TG] / p[N]
     return p[KT] * x[I] - contact_torque(x, m, p)[0] / p[N]
 
@@ -255,17 +268,53 @@ def applied_screw_torque(x, m, p):
 @jit
 def motor_breakaway(m, p):
     """Dry friction the motor shaft holds at rest: its breakaway torque, plus the guideway's
-    ``F p / (2 pi n)`` on a rigid drive (one body)."""
-    return p[TS] + p[TGW] / p[N] if m[M_BACKLASH] == BL_RIGID else p[TS]
+    ``F p / (2 pi n)`` on one body (:func:`one_body`)."""
+    return p[TS] + p[TGW] / p[N] if one_body(m, p) else p[TS]
 
 
 @jit
 def kinetic_energy(x, m, p):
-    """Kinetic energy of motor, screw and ram (one rigid body without backlash)."""
-    if m[M_BACKLASH] == BL_RIGID:
+    """Kinetic energy of motor, screw and ram (one body without backlash or in rigid contact)."""
+    if one_body(m, p):
         jeq = p[JM] + load_inertia(p) / (p[N] * p[N])
         return 0.5 * jeq * x[WM] ** 2
     return 0.5 * p[JM] * x[WM] ** 2 + 0.5 * load_inertia(p) * x[WS] ** 2
+
+
+@jit
+def shaft_friction(x, m, p, t_law):
+    """The motor shaft's friction torque other than viscous: the sliding friction of eq. (3)
+    with the slip direction of the mode, plus a law's own torque ``t_law`` (LuGre; 0 for
+    Karnopp), plus on one body the guideway's ``F p / (2 pi n)``."""
+    fm = m[M_FRICTION]
+    tf = t_law
+    if fm in (FR_POS, FR_NEG):
+        s = 1.0 if fm == FR_POS else -1.0
+        tf += kinetic_friction_nm(x[WM], s, p[TC], p[TS], p[STRIBECK_ON] > 0.5, p[WS_STRIBECK])
+        if one_body(m, p):
+            tf += s * p[TGW] / p[N]  # the guideway, through the rigid screw and gear
+    return tf
+
+
+@jit
+def one_body_acceleration(x, m, p, tf):
+    """(2) of one body, motor + load reflected through the gear: ``domega_m/dt`` (0 while the
+    shaft sticks or the electrode rests on the workpiece)."""
+    if m[M_FRICTION] == FR_STUCK or m[M_STOP] == ST_BLOCKED:
+        return 0.0
+    n = p[N]
+    jeq = p[JM] + load_inertia(p) / (n * n)
+    return (p[KT] * x[I] - (p[BM] + p[BS] / (n * n)) * x[WM] - tf + p[TG] / n) / jeq
+
+
+@jit
+def constraint_torque(x, m, p, t_law):
+    """The torque a rigid contact transmits to the screw while the bodies move as one, from
+    the screw's equation (3): ``T_c = J_L domega_s/dt + B_s omega_s - T_g`` with ``omega_s =
+    omega_m / n`` (the guideway is refused with the ideal law)."""
+    n = p[N]
+    dwm = one_body_acceleration(x, m, p, shaft_friction(x, m, p, t_law))
+    return load_inertia(p) * dwm / n + p[BS] * x[WM] / n - p[TG]
 
 
 @jit
@@ -286,25 +335,16 @@ def derivatives(t, x, m, c, p, v, w, t_law, dx):
     fm = m[M_FRICTION]
     # (1) armature circuit
     dx[I] = (v - p[RA] * i - p[KE] * wm) / p[LA]
-    # (3) sliding friction with the slip direction of the mode, plus a law's own torque (LuGre; 0 for Karnopp)
-    tf = t_law
-    if fm in (FR_POS, FR_NEG):
-        s = 1.0 if fm == FR_POS else -1.0
-        tf += kinetic_friction_nm(wm, s, p[TC], p[TS], p[STRIBECK_ON] > 0.5, p[WS_STRIBECK])
-        if m[M_BACKLASH] == BL_RIGID:
-            tf += s * p[TGW] / n  # the guideway, through the rigid screw and gear
+    # (3) sliding friction with the slip direction of the mode, plus a law's own torque
+    tf = shaft_friction(x, m, p, t_law)
     blocked = m[M_STOP] == ST_BLOCKED
     jl = load_inertia(p)
     pct = 0.0
     tf_screw = 0.0
-    if m[M_BACKLASH] == BL_RIGID:
-        # (2) one rigid body: motor + load reflected through the gear
+    if one_body(m, p):
+        # (2) one body: motor + load reflected through the gear (rigid gear or rigid contact)
         ws = wm / n
-        if fm == FR_STUCK or blocked:
-            dwm = 0.0
-        else:
-            jeq = p[JM] + jl / (n * n)
-            dwm = (p[KT] * i - (p[BM] + p[BS] / (n * n)) * wm - tf + p[TG] / n) / jeq
+        dwm = one_body_acceleration(x, m, p, tf)
         dx[WM] = dwm
         dx[THM] = wm
         dx[WS] = dwm / n
@@ -335,7 +375,7 @@ def guards(t, x, m, c, p, v, w, t_law, g):
     for k in range(N_GUARDS):
         g[k] = 1.0
     fm = m[M_FRICTION]
-    rigid = m[M_BACKLASH] == BL_RIGID
+    rigid = one_body(m, p)
     blocked = m[M_STOP] == ST_BLOCKED
     if fm == FR_POS:
         g[G_FRICTION] = x[WM]
@@ -350,6 +390,9 @@ def guards(t, x, m, c, p, v, w, t_law, g):
         g[G_GUIDE] = -x[WS]
     elif gm == FR_STUCK and not blocked:
         g[G_GUIDE] = p[TGW] - abs(applied_screw_torque(x, m, p))
+    if rigid and m[M_BACKLASH] != BL_RIGID and not blocked:  # rigid contact: the force that pushes the flank
+        push = -p[TG] if fm == FR_STUCK else constraint_torque(x, m, p, t_law)
+        g[G_CONTACT] = push if m[M_BACKLASH] == BL_POS else -push
     if not rigid:
         phi = x[THM] / p[N] - x[THS]
         bm = m[M_BACKLASH]
@@ -375,7 +418,7 @@ def guards(t, x, m, c, p, v, w, t_law, g):
 def _stop_shaft(x, m, p, motor, screw):
     """Set speeds to zero; the kinetic energy removed goes to the reset-loss account."""
     before = kinetic_energy(x, m, p)
-    if m[M_BACKLASH] == BL_RIGID:
+    if one_body(m, p):
         x[WM] = 0.0
         x[WS] = 0.0
     else:
@@ -393,6 +436,45 @@ def _touch(x, p, w):
     x[THS] = (p[Z0] - w) / p[R]
     while electrode_position(x, p) - w < 0.0:
         x[THS] = np.nextafter(x[THS], -np.inf)
+
+
+@jit
+def _impact(t, x, m, c, p, flank):
+    """A flank of the rigid contact closes: a perfectly inelastic impact that conserves the
+    angular momentum reflected to the motor, ``J_m omega_m + (J_L / n) omega_s``, and leaves
+    both bodies at the common speed ``omega_m = n omega_s`` (:mod:`edmsim.components.gear.ideal`);
+    the kinetic energy lost goes to the reset-loss account. On the workpiece the positive
+    flank pushes the screw into it, so the motor stops dead; the negative one pulls the
+    electrode off it. A sliding shaft takes the sign of its new speed (stuck if it is zero)."""
+    before = kinetic_energy(x, m, p)
+    n, jl = p[N], load_inertia(p)
+    common = (p[JM] * x[WM] + jl / n * x[WS]) / (p[JM] + jl / (n * n))
+    if m[M_STOP] == ST_BLOCKED:
+        if flank == BL_POS:
+            common = 0.0
+        else:
+            m[M_STOP] = ST_FREE
+            c[C_BLOCKED] += t - c[C_SINCE]
+    x[WM] = common
+    x[WS] = common / n
+    m[M_BACKLASH] = flank
+    x[EIMP] += before - kinetic_energy(x, m, p)
+    if m[M_FRICTION] != FR_FREE:
+        m[M_FRICTION] = FR_STUCK if common == 0.0 else (FR_POS if common > 0.0 else FR_NEG)
+
+
+@jit
+def _release(x, m, p):
+    """The rigid contact's flank stops pushing: the bodies part into the gap, the screw put
+    exactly inside it (the located instant is off by rounding, and a flank guard of -1e-19
+    would close the flank again); with no play the other flank takes over."""
+    if p[BL_B] == 0.0:
+        m[M_BACKLASH] = BL_NEG if m[M_BACKLASH] == BL_POS else BL_POS
+        return
+    up = m[M_BACKLASH] == BL_NEG  # leaving the negative flank: phi must rise above -b
+    m[M_BACKLASH] = BL_GAP
+    while (p[BL_B] - (x[THM] / p[N] - x[THS]) < 0.0) if not up else (x[THM] / p[N] - x[THS] + p[BL_B] < 0.0):
+        x[THS] = np.nextafter(x[THS], np.inf if not up else -np.inf)
 
 
 @jit
@@ -420,19 +502,30 @@ def transition(k, t, x, m, c, p, v, w, t_law):
         else:
             m[M_GUIDE] = FR_POS if applied_screw_torque(x, m, p) > 0.0 else FR_NEG
     elif k == G_BACKLASH_POS:
-        m[M_BACKLASH] = BL_POS if m[M_BACKLASH] == BL_GAP else BL_GAP
+        if p[RIGID_CONTACT] > 0.5:
+            _impact(t, x, m, c, p, BL_POS)
+        else:
+            m[M_BACKLASH] = BL_POS if m[M_BACKLASH] == BL_GAP else BL_GAP
     elif k == G_BACKLASH_NEG:
-        m[M_BACKLASH] = BL_NEG if m[M_BACKLASH] == BL_GAP else BL_GAP
+        if p[RIGID_CONTACT] > 0.5:
+            _impact(t, x, m, c, p, BL_NEG)
+        else:
+            m[M_BACKLASH] = BL_NEG if m[M_BACKLASH] == BL_GAP else BL_GAP
     elif k == G_CONTACT:
         bm = m[M_BACKLASH]  # a flank loses or regains its load: contact +- <-> unloaded +-
-        m[M_BACKLASH] = bm + (BL_UNLOADED_POS - BL_POS) if bm <= BL_NEG else bm - (BL_UNLOADED_POS - BL_POS)
+        if p[RIGID_CONTACT] > 0.5:
+            _release(x, m, p)
+        else:
+            m[M_BACKLASH] = bm + (BL_UNLOADED_POS - BL_POS) if bm <= BL_NEG else bm - (BL_UNLOADED_POS - BL_POS)
     elif k == G_STOP:
         if m[M_STOP] == ST_FREE:  # electrode reaches the workpiece: inelastic stop
+            if p[RIGID_CONTACT] > 0.5 and m[M_BACKLASH] == BL_NEG:
+                m[M_BACKLASH] = BL_GAP  # the motor, held back by the screw, runs on into the gap
             _stop_shaft(x, m, p, False, True)
             _touch(x, p, w)
             m[M_STOP] = ST_BLOCKED
             c[C_SINCE] = t
-            if m[M_BACKLASH] == BL_RIGID and m[M_FRICTION] != FR_FREE:
+            if one_body(m, p) and m[M_FRICTION] != FR_FREE:
                 m[M_FRICTION] = FR_STUCK
             if m[M_GUIDE] != FR_FREE:
                 m[M_GUIDE] = FR_STUCK
@@ -446,8 +539,9 @@ def initialise(t, x, m, c, p, v, w, t_law):
     """A shaft at rest with dry friction starts stuck (on a rigid drive the guideway's counts
     as the motor's); the gear in the middle of its backlash; with backlash the screw has its
     own guideway mode; the stop free when there is a workpiece (a finite surface position),
-    with no time on it yet."""
-    m[M_BACKLASH] = BL_GAP if p[BL_ON] > 0.5 else BL_RIGID
+    with no time on it yet. A rigid contact without play starts on its positive flank (the
+    release hands over to the other one if that one pushes)."""
+    m[M_BACKLASH] = (BL_POS if p[RIGID_CONTACT] > 0.5 and p[BL_B] == 0.0 else BL_GAP) if p[BL_ON] > 0.5 else BL_RIGID
     if motor_breakaway(m, p) > 0.0:
         m[M_FRICTION] = FR_STUCK if x[WM] == 0.0 else (FR_POS if x[WM] > 0.0 else FR_NEG)
     else:

@@ -20,10 +20,12 @@ from typing import Any, ClassVar, Literal
 
 from edmsim.compiler.jit import python_function
 from edmsim.components.friction.karnopp import FrictionParams
+from edmsim.components.gear.elastic import BacklashParams
+from edmsim.components.gear.ideal import IdealBacklashParams
 from edmsim.components.process import PROCESS_MODELS
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m, gap_voltage_v
 from edmsim.errors import ParameterError
-from edmsim.parameters.block import ControllerParams, FrictionLawParams, _Block, choice, number, switch
+from edmsim.parameters.block import ControllerParams, FrictionLawParams, GearLawParams, _Block, choice, number, switch
 from edmsim.parameters.info import ParameterInfo, field_info, unknown_path
 
 __all__ = [
@@ -32,6 +34,7 @@ __all__ = [
     "DeadZoneParams",
     "SaturationParams",
     "BacklashParams",
+    "IdealBacklashParams",
     "DrivetrainParams",
     "block_classes",
     "kind_class",
@@ -126,34 +129,6 @@ class SaturationParams(_Block):
 
 
 @dataclass(frozen=True, kw_only=True)
-class BacklashParams(_Block):
-    """Gear backlash of total width ``2 b`` at the screw side (Fig. 6b), elastic contact.
-
-    Inside the gap motor and screw are decoupled and each keeps its inertia. In contact the
-    gear transmits ``max(0, k (|phi| - b) + c dphi/dt)`` (pushing only).
-    """
-
-    section: ClassVar[str] = "backlash"
-    enabled: bool = switch(default=True, meaning="Gear backlash on (Fig. 6b, elastic contact)")
-    half_width_rad: float = number(
-        ge=0, unit="rad", typical=(1e-4, 1e-2),
-        meaning="Backlash half width b at the screw side (total play 2 b)",
-        source="gearhead catalogues: total backlash of 1-3 arcmin (precision planetary) to 10-60 arcmin (spur gear "
-               "pairs)",
-    )
-    contact_stiffness_nm_per_rad: float = number(
-        gt=0, unit="N·m/rad", typical=(1e2, 1e6),
-        meaning="Torsional stiffness k of the gear mesh in contact",
-        source="gearhead catalogues: torsional stiffness of about 0.03-300 N·m/arcmin for small to mid-size gearheads",
-    )
-    contact_damping_nm_s_per_rad: float = number(
-        ge=0, unit="N·m·s/rad", typical=(1e-4, 10.0),
-        meaning="Damping c of the gear mesh in contact (the contact pushes only)",
-        source="chosen: damping ratios 0.01-2 of the mesh mode, c = 2 ζ √(k J), over the stiffness and inertia ranges",
-    )
-
-
-@dataclass(frozen=True, kw_only=True)
 class DrivetrainParams(_Block):
     """Gear (ratio ``n`` = motor turns per screw turn), lead screw of lead ``p``, and the ram.
 
@@ -206,9 +181,10 @@ class DrivetrainParams(_Block):
 
 def kinds(section: str) -> dict[str, ModuleType]:
     """The registry of a section whose block is chosen by its ``kind``: the controller kinds
-    (:mod:`edmsim.components.controllers`) and the friction laws
-    (:mod:`edmsim.components.friction`), each module with its block ``Params``; empty for
-    the other sections."""
+    (:mod:`edmsim.components.controllers`), the friction laws
+    (:mod:`edmsim.components.friction`) and the gear contact laws
+    (:mod:`edmsim.components.gear`), each module with its block ``Params``; empty for the
+    other sections."""
     if section == "controller":
         from edmsim.components.controllers import CONTROLLERS
 
@@ -217,6 +193,10 @@ def kinds(section: str) -> dict[str, ModuleType]:
         from edmsim.components.friction import FRICTION_LAWS
 
         return FRICTION_LAWS
+    if section == "backlash":
+        from edmsim.components.gear import GEAR_LAWS
+
+        return GEAR_LAWS
     return {}
 
 
@@ -267,7 +247,7 @@ def block_fields(section: str) -> dict[str, dataclasses.Field[Any]]:
 
 
 def kind_class(section: str, kind: Any) -> type[_Block]:
-    """The parameter block of ``kind`` in ``section`` (a controller kind, a friction law), or a
+    """The parameter block of ``kind`` in ``section`` (a controller kind, a plant law), or a
     one-sentence error."""
     registry = kinds(section)
     if not isinstance(kind, str) or kind not in registry:
@@ -683,7 +663,7 @@ BLOCKS: dict[str, type[_Block]] = {
         FrictionLawParams,
         DeadZoneParams,
         SaturationParams,
-        BacklashParams,
+        GearLawParams,
         DrivetrainParams,
         ControllerParams,
         ProcessParams,
@@ -696,6 +676,8 @@ BLOCKS: dict[str, type[_Block]] = {
 """The parameter block class of each section, in the order of a parameter file."""
 
 _NONLINEAR_BLOCKS = ("friction", "dead_zone", "saturation", "backlash")
+_LAW_SECTIONS = ("friction", "backlash")
+"""The plant-law sections: their default kind is written as no ``kind``."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -706,7 +688,7 @@ class SystemParams:
     friction: FrictionLawParams
     dead_zone: DeadZoneParams
     saturation: SaturationParams
-    backlash: BacklashParams
+    backlash: GearLawParams
     drivetrain: DrivetrainParams
     controller: ControllerParams
     process: ProcessParams
@@ -728,6 +710,12 @@ class SystemParams:
                     f"experiment.{name} = {duration!r} is not allowed with solver.output_interval_s = {interval!r}: "
                     "it must be a whole multiple of the output interval, with 1 to 10 million rows."
                 )
+        if self.backlash.kind == "ideal" and self.drivetrain.guideway_friction_n > 0.0:
+            raise ParameterError(
+                f"drivetrain.guideway_friction_n = {self.drivetrain.guideway_friction_n!r} is not allowed with "
+                "backlash.kind = 'ideal': the rigid contact has no guideway stuck state; set it to 0 or use the "
+                "'elastic' gear law."
+            )
         if self.experiment.servo_target_position_m >= self.experiment.initial_electrode_position_m:
             raise ParameterError(
                 f"experiment.servo_target_position_m = {self.experiment.servo_target_position_m!r} is not allowed: "
@@ -758,12 +746,13 @@ class SystemParams:
         raise ParameterError(f"model = {name!r} is not allowed: choose 'linear' or 'nonlinear'.")
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        """Nested plain dict, section -> field -> value (the TOML layout). The default friction
-        law writes no ``kind``, so a Karnopp file, and every digest of one, is what it was
-        before the laws had kinds."""
+        """Nested plain dict, section -> field -> value (the TOML layout). The default plant
+        laws (of friction, of the gear contact) write no ``kind``, so a file of them, and
+        every digest of one, is what it was before the laws had kinds."""
         blocks = {name: dataclasses.asdict(getattr(self, name)) for name in BLOCKS}
-        if self.friction.kind == next(iter(kinds("friction"))):
-            del blocks["friction"]["kind"]
+        for section in _LAW_SECTIONS:
+            if getattr(self, section).kind == next(iter(kinds(section))):
+                del blocks[section]["kind"]
         return blocks
 
     def block_class(self, section: str, kind: Any = None) -> type[_Block]:
@@ -773,8 +762,8 @@ class SystemParams:
         return type(getattr(self, section))
 
     def replace_block(self, section: str, values: dict[str, Any]) -> _Block:
-        """Block ``section`` with ``values`` changed; a new ``kind`` (of the controller, of the
-        friction law) starts from that kind's defaults."""
+        """Block ``section`` with ``values`` changed; a new ``kind`` (of the controller, of a
+        plant law) starts from that kind's defaults."""
         kind = values.get("kind") if kinds(section) else None
         if kind is not None and kind != getattr(self, section).kind:
             return self.block_class(section, kind)(**values)

@@ -10,7 +10,7 @@ from edmsim.parameters.info import did_you_mean, format_value
 
 __all__ = ["explain"]
 
-_KIND_NAMES = {"controller": "Controller kinds", "friction": "Friction laws"}
+_KIND_NAMES = {"controller": "Controller kinds", "friction": "Friction laws", "backlash": "Gear contact laws"}
 
 
 def explain(name: str, params: SystemParams | None = None, preset: str = "these parameters") -> str:

@@ -25,8 +25,8 @@ from edmsim.errors import ParameterError
 from edmsim.parameters.info import block_doc, check_plausible, field_info, unknown_path
 
 __all__ = [
-    "SAMPLE_PERIOD", "ControllerParams", "FrictionLawParams", "NumberDoc", "choice", "controller_kind", "number",
-    "switch",
+    "SAMPLE_PERIOD", "ControllerParams", "FrictionLawParams", "GearLawParams", "NumberDoc", "choice", "controller_kind",
+    "number", "switch",
 ]
 
 
@@ -184,3 +184,15 @@ class FrictionLawParams(_Block):  # not a dataclass: each law's subclass declare
     section: ClassVar[str] = "friction"
     kind: str
     enabled: bool
+
+
+class GearLawParams(_Block):  # not a dataclass: each law's subclass declares its fields
+    """The ``[backlash]`` block: each gear contact law (``kind = "elastic"``, the default, or
+    ``"ideal"``) has its own block, a subclass defined beside the law in
+    :mod:`edmsim.components.gear`. Every law has the switch ``enabled`` (off: the rigid gear,
+    and off in the linear model) and the play's half width ``half_width_rad``."""
+
+    section: ClassVar[str] = "backlash"
+    kind: str
+    enabled: bool
+    half_width_rad: float

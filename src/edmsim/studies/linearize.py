@@ -35,7 +35,7 @@ import numpy as np
 
 from edmsim.components.controllers.pid import PIDParams
 from edmsim.components.nonlinearities import backlash_play, dead_zone
-from edmsim.config.blocks import FrictionParams, SystemParams, checked_params
+from edmsim.config.blocks import BacklashParams, FrictionParams, SystemParams, checked_params
 from edmsim.errors import ParameterError, SimulationError
 from edmsim.simulation.experiments import experiment_spec, system_of
 from edmsim.simulation.operating_point import OperatingPoint
@@ -499,6 +499,11 @@ def to_nlsys(params: SystemParams, *, smoothing_rad_s: float = 1e-2) -> Any:
             "(friction.kind = 'karnopp'), as a law with a state of its own needs that state."
         )
     bl, d = params.backlash, params.drivetrain
+    if not isinstance(bl, BacklashParams):
+        raise ParameterError(
+            f"backlash.kind = {bl.kind!r} is not allowed in to_nlsys: its memoryless plant has the elastic contact "
+            "only (backlash.kind = 'elastic'), as a rigid contact's impacts reset its states."
+        )
     r = d.lead_m / (2 * math.pi)
     jl = d.screw_inertia_kg_m2 + d.ram_mass_kg * r * r
     n, z0 = d.gear_ratio, params.experiment.initial_electrode_position_m
