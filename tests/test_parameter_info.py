@@ -25,7 +25,14 @@ from edmsim import SystemParams, lee2016, parse_config, to_toml
 from edmsim.cli import main
 from edmsim.components.controllers import CONTROLLERS
 from edmsim.components.process.equations import gap_for_ignition_delay_m, gap_voltage_v, ignition_delay_s
-from edmsim.config.blocks import BLOCKS, all_parameter_info, block_classes, matched_control_gain_m_per_v, parameter_info
+from edmsim.config.blocks import (
+    BLOCKS,
+    all_parameter_info,
+    block_classes,
+    block_fields,
+    matched_control_gain_m_per_v,
+    parameter_info,
+)
 from edmsim.config.explain import explain
 from edmsim.errors import ParameterError, PlausibilityWarning
 from edmsim.io.provenance import check_folder, write_provenance
@@ -266,7 +273,7 @@ def test_explain_a_block_lists_each_of_its_fields() -> None:
     result = CliRunner().invoke(main, ["params", "--explain", "backlash"])
     assert result.exit_code == 0, result.output
     named = [line for line in result.output.splitlines() if not line.startswith(" ")]
-    assert named == [f"backlash.{f.name}" for f in dataclasses.fields(BLOCKS["backlash"])]  # type: ignore[arg-type]
+    assert named == [f"backlash.{name}" for name in block_fields("backlash")]  # every gear law's fields, once
 
 
 def test_explain_a_controller_field_names_the_kinds_that_have_it() -> None:

@@ -146,7 +146,7 @@ def test_every_numeric_and_boolean_field_has_a_physical_rule_here(preset: System
             covered |= {"sparking_frequency", "model"}
         if section == "pulse":
             covered |= {"delay_law"}
-        if section in ("controller", "friction"):
+        if section in ("controller", "friction", "backlash"):
             covered |= {"kind"}
         if section == "solver":
             covered |= {"method"}
@@ -349,6 +349,6 @@ def test_to_dict_has_every_section_and_field(preset: SystemParams) -> None:
     assert set(doc) == set(BLOCKS)
     for name in BLOCKS:
         fields = {f.name for f in dataclasses.fields(getattr(preset, name))}
-        if name == "friction":  # the default law writes no kind: a Karnopp file is what it was before the laws
+        if name in ("friction", "backlash"):  # a default law writes no kind: its file is what it was before the laws
             fields.discard("kind")
         assert set(doc[name]) == fields

@@ -80,6 +80,7 @@ COMPONENT = Component(
     outputs=("motor_voltage_v",),
     signals=SIGNALS,
 )
+"""The amplifier component, between the controller and the servo drive: command in, terminal voltage out."""
 
 
 # --- physics ---------------------------------------------------------------------------------
