@@ -44,8 +44,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
-from edmsim.components.base import Component, Guard, Input, Mode, Signal, slots
+from edmsim.components.base import Guard, Mode, Signal, slots
 from edmsim.components.controllers import pid
+from edmsim.components.controllers.common import controller_component
 from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME
 from edmsim.components.friction import FRICTION_LAWS
 from edmsim.components.nonlinearities import (
@@ -212,20 +213,10 @@ def pack(params: SystemParams) -> dict[str, float]:
     }
 
 
-COMPONENT = Component(
-    name="compensated_pid",
-    module=__name__,
-    description="PID with friction feed-forward, a dead-zone inverse and a backlash inverse.",
-    params=PARAMS,
-    pack=pack,
-    states=pid.STATES,
-    modes=MODES,
-    guards=GUARDS,
-    memory=pid.MEMORY,
-    time_event=True,
-    inputs=(Input("control_error_m"), Input("motor_speed_rad_s"), Input("backlash_deflection_rad")),
-    feedthrough=("control_error_m", "motor_speed_rad_s", "backlash_deflection_rad"),
-    outputs=("voltage_cmd_v",),
+COMPONENT = controller_component(
+    __name__, "PID with friction feed-forward, a dead-zone inverse and a backlash inverse.",
+    params=PARAMS, pack=pack, memory=pid.MEMORY, states=pid.STATES, modes=MODES, guards=GUARDS,
+    inputs=("control_error_m", "motor_speed_rad_s", "backlash_deflection_rad"),
     signals=(
         Signal("compensation_v", "friction feed-forward and dead-zone inverse added to the PID"),
         Signal("backlash_correction_m", "backlash inverse added to the error, r (b d - phi)"),

@@ -40,10 +40,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
-from edmsim.components.base import Component, Input, Signal, State, slots
+from edmsim.components.base import Signal, State, slots
+from edmsim.components.controllers.common import COMMAND_LIMIT, command_limit, controller_component
 from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME, filtered_difference
 from edmsim.components.nonlinearities import saturation
-from edmsim.components.servo_drive import input_range_v
 from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -82,7 +82,7 @@ class FuzzyParams(ControllerParams):
 Params = FuzzyParams
 
 PARAMS = ("error_scale_m", "rate_scale_m_per_s", "output_scale_v", "filter_time_s", "sample_period_s",
-          "saturation_on", "command_limit_v")
+          *COMMAND_LIMIT)
 E_SCALE, R_SCALE, U_SCALE, TF, TSAMP, SAT_ON, VLIM = slots(PARAMS, *PARAMS)
 STATES = (State("fuzzy_derivative_filter_m", "fuzzy controller derivative filter state", scale=1e-6),)
 X_DF = slots(STATES, "fuzzy_derivative_filter_m")
@@ -100,24 +100,13 @@ def pack(params: SystemParams) -> dict[str, float]:
         "output_scale_v": c.output_scale_v,
         "filter_time_s": c.derivative_filter_time_s,
         "sample_period_s": c.sample_period_s,
-        "saturation_on": float(params.saturation.enabled),
-        "command_limit_v": input_range_v(params),
+        **command_limit(params),
     }
 
 
-COMPONENT = Component(
-    name="fuzzy",
-    module=__name__,
-    description="Fuzzy PD gap controller (zero-order Sugeno, 5 x 5 rules).",
-    params=PARAMS,
-    pack=pack,
-    states=STATES,
-    memory=MEMORY,
-    time_event=True,
-    inputs=(Input("control_error_m"),),
-    feedthrough=("control_error_m",),
-    outputs=("voltage_cmd_v",),
-    signals=(Signal("fuzzy_output", "normalised fuzzy output U in [-1, 1]"),),
+COMPONENT = controller_component(
+    __name__, "Fuzzy PD gap controller (zero-order Sugeno, 5 x 5 rules).", params=PARAMS, pack=pack,
+    memory=MEMORY, states=STATES, signals=(Signal("fuzzy_output", "normalised fuzzy output U in [-1, 1]"),),
 )
 
 

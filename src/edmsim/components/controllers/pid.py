@@ -17,10 +17,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from edmsim.compiler.jit import jit
-from edmsim.components.base import Component, Guard, Input, Mode, State, slots
+from edmsim.components.base import Guard, Mode, State, slots
+from edmsim.components.controllers.common import COMMAND_LIMIT, command_limit, controller_component
 from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME
 from edmsim.components.nonlinearities import saturation
-from edmsim.components.servo_drive import input_range_v
 from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, NumberDoc, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -75,8 +75,7 @@ class PIDParams(ControllerParams):
 Params = PIDParams
 
 PARAMS = (
-    "kp_v_per_m", "ki_v_per_m_s", "kd_v_s_per_m", "derivative_filter_time_s", "sample_period_s", "saturation_on",
-    "command_limit_v",
+    "kp_v_per_m", "ki_v_per_m_s", "kd_v_s_per_m", "derivative_filter_time_s", "sample_period_s", *COMMAND_LIMIT,
 )
 KP, KI, KD, TF, TSAMP, SAT_ON, VLIM = slots(PARAMS, *PARAMS)
 STATES = (
@@ -103,25 +102,13 @@ def pack_gains(c: Any, params: SystemParams) -> dict[str, float]:
         "kd_v_s_per_m": c.kd_v_s_per_m,
         "derivative_filter_time_s": c.derivative_filter_time_s,
         "sample_period_s": c.sample_period_s,
-        "saturation_on": float(params.saturation.enabled),
-        "command_limit_v": input_range_v(params),
+        **command_limit(params),
     }
 
 
-COMPONENT = Component(
-    name="pid",
-    module=__name__,
-    description=__doc__.split(":")[0] + ".",
-    params=PARAMS,
-    pack=pack,
-    states=STATES,
-    modes=MODES,
+COMPONENT = controller_component(
+    __name__, __doc__.split(":")[0] + ".", params=PARAMS, pack=pack, memory=MEMORY, states=STATES, modes=MODES,
     guards=(Guard("integrator", "clamp margin: limit minus |u|, or the error pushing u back", same_surface=True),),
-    memory=MEMORY,
-    time_event=True,
-    inputs=(Input("control_error_m"),),
-    feedthrough=("control_error_m",),
-    outputs=("voltage_cmd_v",),
 )
 
 

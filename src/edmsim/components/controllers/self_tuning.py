@@ -62,10 +62,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from edmsim.compiler.jit import inline, jit
-from edmsim.components.base import Component, Input, Signal, slots
+from edmsim.components.base import Signal, slots
+from edmsim.components.controllers.common import COMMAND_LIMIT, command_limit, controller_component
 from edmsim.components.nonlinearities import saturation
 from edmsim.components.process.equations import gap_voltage_slope_v_per_m
-from edmsim.components.servo_drive import input_range_v
 from edmsim.errors import ParameterError
 from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number
 
@@ -139,8 +139,7 @@ Params = SelfTuningParams
 N_THETA = 2
 PARAMS = (
     "sample_period_s", "a_c1", "a_c2", "a_c3", "a_c4", "forgetting_factor", "initial_covariance", "error_scale_m",
-    "drive_pole", "drive_b1_m_per_v", "drive_b2_m_per_v", "prior_gain", "estimate_range_factor", "saturation_on",
-    "command_limit_v",
+    "drive_pole", "drive_b1_m_per_v", "drive_b2_m_per_v", "prior_gain", "estimate_range_factor", *COMMAND_LIMIT,
 )
 TSAMP, AC1, AC2, AC3, AC4, LAMBDA, P0, YS, POLE, BM1, BM2, G0, RANGE, SAT_ON, VLIM = slots(PARAMS, *PARAMS)
 MEMORY = (
@@ -235,21 +234,13 @@ def pack(params: SystemParams) -> dict[str, float]:
         "drive_b2_m_per_v": b2,
         "prior_gain": g0,
         "estimate_range_factor": c.estimate_range_factor,
-        "saturation_on": float(params.saturation.enabled),
-        "command_limit_v": input_range_v(params),
+        **command_limit(params),
     }
 
 
-COMPONENT = Component(
-    name="self_tuning",
-    module=__name__,
-    description="Self-tuning regulator: RLS identification of the gap's gain and pole placement, sampled.",
-    params=PARAMS,
-    pack=pack,
-    memory=MEMORY,
-    time_event=True,
-    inputs=(Input("control_error_m"), Input("electrode_position_m")),
-    outputs=("voltage_cmd_v",),
+COMPONENT = controller_component(
+    __name__, "Self-tuning regulator: RLS identification of the gap's gain and pole placement, sampled.",
+    params=PARAMS, pack=pack, memory=MEMORY, inputs=("control_error_m", "electrode_position_m"), feedthrough=(),
     signals=SIGNALS,
 )
 

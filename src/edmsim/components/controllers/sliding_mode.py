@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import inline, jit
-from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
+from edmsim.components.base import Guard, Mode, Signal, State, slots
+from edmsim.components.controllers.common import COMMAND_LIMIT, command_limit, controller_component
 from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME, filtered_difference
 from edmsim.components.nonlinearities import (
     saturation,
@@ -32,7 +33,6 @@ from edmsim.components.nonlinearities import (
     unit_saturation_margin,
     unit_saturation_region,
 )
-from edmsim.components.servo_drive import input_range_v
 from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -73,8 +73,7 @@ class SlidingModeParams(ControllerParams):
 
 Params = SlidingModeParams
 
-PARAMS = ("lambda_per_s", "gain_v", "boundary_m_per_s", "filter_time_s", "sample_period_s", "saturation_on",
-          "command_limit_v")
+PARAMS = ("lambda_per_s", "gain_v", "boundary_m_per_s", "filter_time_s", "sample_period_s", *COMMAND_LIMIT)
 LAMBDA, GAIN, PHI, TF, TSAMP, SAT_ON, VLIM = slots(PARAMS, *PARAMS)
 STATES = (State("smc_derivative_filter_m", "sliding-mode derivative filter state", scale=1e-6),)
 X_DF = slots(STATES, "smc_derivative_filter_m")
@@ -94,25 +93,13 @@ def pack(params: SystemParams) -> dict[str, float]:
         "boundary_m_per_s": c.boundary_layer_m_per_s,
         "filter_time_s": c.derivative_filter_time_s,
         "sample_period_s": c.sample_period_s,
-        "saturation_on": float(params.saturation.enabled),
-        "command_limit_v": input_range_v(params),
+        **command_limit(params),
     }
 
 
-COMPONENT = Component(
-    name="sliding_mode",
-    module=__name__,
-    description="Sliding-mode controller with a boundary layer.",
-    params=PARAMS,
-    pack=pack,
-    states=STATES,
-    modes=MODES,
-    guards=GUARDS,
-    memory=MEMORY,
-    time_event=True,
-    inputs=(Input("control_error_m"),),
-    feedthrough=("control_error_m",),
-    outputs=("voltage_cmd_v",),
+COMPONENT = controller_component(
+    __name__, "Sliding-mode controller with a boundary layer.", params=PARAMS, pack=pack, memory=MEMORY,
+    states=STATES, modes=MODES, guards=GUARDS,
     signals=(Signal("sliding_surface_m_s", "sliding variable s = de/dt + lambda e"),),
 )
 
