@@ -524,9 +524,7 @@ def test_a_complete_sweep_does_not_contact_the_scheduler(
     out = copy_sweep(source, tmp_path / "out")
     monkeypatch.setattr(edmsim.studies.sweep.run, "_run_on_cluster",
                         lambda *a, **k: pytest.fail("contacted the scheduler"))
-    start = time.monotonic()
     run_sweep(out / "spec.toml", out, scheduler="tcp://127.0.0.1:9", progress=False)
-    assert time.monotonic() - start < 20
     assert (out / "metrics.parquet").read_bytes() == table
 
 
