@@ -98,3 +98,18 @@ def touching_start(params: SystemParams, overlap_m: float = 0.0) -> np.ndarray:
         * (v_short - p[system.param_index("gap_sensor.reference_voltage_v")])
     )
     return x0
+
+
+def servo_grid_spec(parameters: str) -> str:
+    """A sweep spec of 0.05 s servo runs on a grid, in chunks of 5, over the ``[parameters]`` lines given."""
+    return (
+        '\n[sweep]\nexperiment = "servo"\nmethod = "grid"\nchunk_size = 5\n[base]\n'
+        '"solver.output_interval_s" = 1e-4\n"experiment.servo_duration_s" = 0.05\n[parameters]\n' + parameters
+    )
+
+
+GRID_SPEC = servo_grid_spec(
+    '"controller.kp_v_per_m" = { values = [1e5, 2e5, 4e5, 8e5] }\n'
+    '"friction.coulomb_torque_nm" = { start = 0.0, stop = 2e-3, num = 3 }\n'
+)
+"""The sweep spec of 12 servo variants (Kp 4 values x Coulomb torque 3 values) in 3 chunks."""

@@ -14,24 +14,17 @@ from pathlib import Path
 import dask
 import pandas as pd
 import pytest
+from _support import servo_grid_spec
 from distributed import Client, LocalCluster
 
 import edmsim.studies.sweep
 from edmsim import ParameterError
 from edmsim.studies.sweep import run_sweep
 
-SPEC = """
-[sweep]
-experiment = "servo"
-method = "grid"
-chunk_size = 5
-[base]
-"solver.output_interval_s" = 1e-4
-"experiment.servo_duration_s" = 0.05
-[parameters]
-"controller.kp_v_per_m" = { start = 1e5, stop = 8e5, num = 10 }
-"friction.coulomb_torque_nm" = { start = 0.0, stop = 2e-3, num = 8 }
-"""  # 80 variants, 16 chunks
+SPEC = servo_grid_spec(
+    '"controller.kp_v_per_m" = { start = 1e5, stop = 8e5, num = 10 }\n'
+    '"friction.coulomb_torque_nm" = { start = 0.0, stop = 2e-3, num = 8 }\n'
+)  # 80 variants, 16 chunks
 N_CHUNKS = 16
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from _support import GRID_SPEC
 from click.testing import CliRunner, Result
 
 import edmsim
@@ -33,18 +34,7 @@ from edmsim.studies.sweep import chunk_path, parse_sweep_spec, run_sweep
 
 pytestmark = pytest.mark.robustness
 
-SPEC = """
-[sweep]
-experiment = "servo"
-method = "grid"
-chunk_size = 5
-[base]
-"solver.output_interval_s" = 1e-4
-"experiment.servo_duration_s" = 0.05
-[parameters]
-"controller.kp_v_per_m" = { values = [1e5, 2e5, 4e5, 8e5] }
-"friction.coulomb_torque_nm" = { start = 0.0, stop = 2e-3, num = 3 }
-"""  # 12 variants in 3 chunks
+SPEC = GRID_SPEC  # 12 variants in 3 chunks
 
 
 def invoke(*args: str) -> Result:

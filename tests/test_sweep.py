@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+from _support import GRID_SPEC
 
 import edmsim.studies.sweep
 from edmsim import ParameterError, lee2016
@@ -37,18 +38,6 @@ EXAMPLE = Path(__file__).parents[1] / "examples" / "sweep_kp_coulomb.toml"
 SHORT_SERVO = {"solver.output_interval_s": 1e-4, "experiment.servo_duration_s": 0.05}
 KP, COULOMB = "controller.kp_v_per_m", "friction.coulomb_torque_nm"
 
-GRID_SPEC = """
-[sweep]
-experiment = "servo"
-method = "grid"
-chunk_size = 5
-[base]
-"solver.output_interval_s" = 1e-4
-"experiment.servo_duration_s" = 0.05
-[parameters]
-"controller.kp_v_per_m" = { values = [1e5, 2e5, 4e5, 8e5] }
-"friction.coulomb_torque_nm" = { start = 0.0, stop = 2e-3, num = 3 }
-"""
 
 RANDOM_SPEC = """
 [sweep]
