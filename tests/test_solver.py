@@ -50,6 +50,14 @@ def _open_loop_only_friction(
     return preset.with_values(values)
 
 
+def _between_coulomb_and_breakaway(preset: SystemParams, **changes: float) -> SystemParams:
+    """:func:`_open_loop_only_friction` at the voltage whose steady drive torque ``Kt U / R`` lies
+    midway between the Coulomb and the breakaway torque."""
+    f, m = preset.friction, preset.motor
+    torque = 0.5 * (f.coulomb_torque_nm + f.breakaway_torque_nm)
+    return _open_loop_only_friction(preset, torque * m.armature_resistance_ohm / m.torque_constant_nm_per_a, **changes)
+
+
 # --- eqs. (1)-(2): the linear motor -------------------------------------------------------------
 def test_linear_open_loop_speed_matches_the_analytic_second_order_step_response(
     preset: SystemParams,
@@ -157,12 +165,8 @@ def test_stuck_shaft_does_not_move_below_breakaway(
 
 
 def test_stuck_shaft_does_not_creep_over_a_long_run(preset: SystemParams) -> None:
-    f, m = preset.friction, preset.motor
-    torque = 0.5 * (f.coulomb_torque_nm + f.breakaway_torque_nm)
-    params = _open_loop_only_friction(
-        preset,
-        torque * m.armature_resistance_ohm / m.torque_constant_nm_per_a,
-        **{"motor.armature_inductance_h": 100 * m.armature_inductance_h},
+    params = _between_coulomb_and_breakaway(
+        preset, **{"motor.armature_inductance_h": 100 * preset.motor.armature_inductance_h}
     )
     out = run(
         params,
@@ -180,13 +184,7 @@ def test_stuck_shaft_does_not_creep_over_a_long_run(preset: SystemParams) -> Non
 
 def test_same_torque_moves_the_shaft_without_stiction(preset: SystemParams) -> None:
     """Control case: the torque of the stuck tests exceeds Coulomb, so with breakaway = Coulomb it slides."""
-    f, m = preset.friction, preset.motor
-    torque = 0.5 * (f.coulomb_torque_nm + f.breakaway_torque_nm)
-    params = _open_loop_only_friction(
-        preset,
-        torque * m.armature_resistance_ohm / m.torque_constant_nm_per_a,
-        **{"friction.stiction_enabled": False},
-    )
+    params = _between_coulomb_and_breakaway(preset, **{"friction.stiction_enabled": False})
     out = run(
         params,
         "open-loop",
