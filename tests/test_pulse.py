@@ -100,6 +100,45 @@ def test_mean_gap_voltage_converges_to_eq7(clean: SystemParams) -> None:
     assert low <= eq7 <= high
 
 
+def test_window_voltage_is_the_exact_time_average_of_the_simulated_waveform(preset: SystemParams) -> None:
+    """What the servo sees: each window's gap voltage is the waveform's exact mean over the
+    window (open-circuit voltage during the delay, the discharge level during the on-time, 0
+    in the off-time), with the pulses that straddle window ends split between them; the short
+    fraction likewise. Windows at a working gap, a wide gap (open pulses of 1 ms span many
+    windows) and contact."""
+    params = preset.with_values({"process.model": "pulse", "pulse.seed": 4})
+    pr, window = params.process, params.pulse.window_s
+    p = np.array(pulse.COMPONENT.packed(params))
+    c = np.zeros(len(pulse.MEMORY))
+    c[pulse.C_PKIND] = pulse.PENDING
+    log = np.empty((int(window / (pr.pulse_on_time_s + pr.pulse_off_time_s)) + 2) * pulse.N_LOG)
+    gaps = [reference_gap_m(params)] * 100 + [50e-6] * 100 + [0.0] * 20
+    rows, seen = [], []
+    for k, gap in enumerate(gaps):
+        n = pulse.run_window(k * window, (k + 1.0) * window, gap, float(gap <= 0.0), c, p, log)
+        rows.append(log[: n * pulse.N_LOG].reshape(n, pulse.N_LOG).copy())
+        seen.append((c[pulse.C_VWIN], c[pulse.C_SHORT_FRAC]))
+    table = np.concatenate(rows)
+    start, delay, state, end = (table[:, f] for f in (pulse.L_START, pulse.L_DELAY, pulse.L_STATE, pulse.L_END))
+    discharge = np.where(state == pulse.SHORT, pr.short_circuit_voltage_v, pr.arc_voltage_v)
+    burn = np.where(state == pulse.OPEN, 0.0, pr.pulse_on_time_s)
+
+    def overlap(a: np.ndarray, b: np.ndarray, t0: float, t1: float) -> np.ndarray:
+        return np.clip(np.minimum(b, t1) - np.maximum(a, t0), 0.0, None)
+
+    complete = int(end.max() // window)  # the windows before the unfinished pulse
+    for k in range(complete):
+        t0, t1 = k * window, (k + 1.0) * window
+        volt_s = pr.open_circuit_voltage_v * overlap(start, start + delay, t0, t1) + discharge * overlap(
+            start + delay, start + delay + burn, t0, t1)
+        short_s = np.where(state == pulse.SHORT, overlap(start, end, t0, t1), 0.0)
+        assert seen[k][0] == pytest.approx(volt_s.sum() / window, rel=1e-12, abs=1e-9), k
+        assert seen[k][1] == pytest.approx(short_s.sum() / window, rel=1e-12, abs=1e-12), k
+    straddling = np.floor(start / window + 1e-9) != np.floor(end / window - 1e-9)
+    assert complete > 200 and straddling.sum() > 100
+    assert {pulse.OPEN, pulse.NORMAL, pulse.ARC, pulse.SHORT} <= set(state.astype(int))
+
+
 def test_contact_is_a_short_and_removes_nothing(clean: SystemParams) -> None:
     pulses = pulse_train(clean, 0.0, 0.01)
     assert (pulses["state"] == "short").all()
