@@ -14,7 +14,13 @@ It prints:
    run is then not accurate in those states). With every state left out, what remains is
    the floor that the window events, the mode changes and the output rows force;
 3. **the steps against the pulse window and the sensor's filter**, with the averaged model's
-   steps on the same settings.
+   steps on the same settings;
+4. **what a smooth signal costs**: SciPy's ``RK45`` (the same Dormand-Prince 5(4) pair and RMS
+   error norm) on the armature equation :math:`L\\,di/dt = u - R i` driven by a sinusoid that
+   gives the current the amplitude of its measured 1-3 kHz band at 2 kHz, with the
+   tolerances widened by :math:`\\sqrt{n}` for the run's ``n`` states (the kernel's norm is
+   the RMS over all of them): the steps per window that no interpolation of the window means
+   can avoid while the current keeps that band.
 
 Run: ``python benchmarks/pulse_step_causes.py``.
 """
@@ -29,10 +35,12 @@ from unittest import mock
 
 import numpy as np
 from scipy import signal
+from scipy.integrate import solve_ivp
 
 import edmsim
 from edmsim.config.blocks import SystemParams
 from edmsim.engine.system import System
+from edmsim.simulation.experiments import system_of
 
 FAST = ("current_a",)
 SPEEDS = ("motor_speed_rad_s", "screw_speed_rad_s")
@@ -62,7 +70,8 @@ def steps(params: SystemParams) -> str:
     return f"{counts} {per_window}"
 
 
-def noise(base: SystemParams) -> None:
+def noise(base: SystemParams) -> float:
+    """Prints the noise statistics; returns the current's standard deviation in 1-3 kHz."""
     params = base.with_values({"experiment.edm_duration_s": 0.2, "solver.output_interval_s": 1e-5})
     r = edmsim.simulate(params, "edm")
     pr, window = params.process, params.pulse.window_s
@@ -72,14 +81,32 @@ def noise(base: SystemParams) -> None:
     pulses = sum(np.asarray(r[f"pulses_{s}"]) for s in ("open", "normal", "arc", "short"))
     per_window = (pulses[-1] - pulses[len(pulses) // 5]) / (0.8 * params.experiment.edm_duration_s / window)
     renewal = pr.open_circuit_voltage_v * pr.reference_ignition_delay_s * math.sqrt(per_window) / window
-    print(f"pulses per {window * 1e3:g} ms window {per_window:.2f}; window-mean gap voltage sd {means.std():.2f} V "
+    print(f"  pulses per {window * 1e3:g} ms window {per_window:.2f}; window-mean gap voltage sd {means.std():.2f} V "
           f"(renewal estimate from the delays alone {renewal:.2f} V)")
+    band_sd = 0.0
     for name in ("measured_gap_voltage_v", "voltage_cmd_v", "current_a", "motor_speed_rad_s"):
         x = np.asarray(r[name][settled])
         f, psd = signal.welch(x - x.mean(), fs=1.0 / params.solver.output_interval_s, nperseg=4096)
         bands = [(0.0, 300.0), (300.0, 1e3), (1e3, 3e3), (3e3, 1e4), (1e4, math.inf)]
         shares = "  ".join(f"{psd[(f >= a) & (f < b)].sum() / psd.sum():.2f}" for a, b in bands)
         print(f"  {name:<24} sd {x.std():9.3g}   variance share <0.3 | 0.3-1 | 1-3 | 3-10 | >10 kHz: {shares}")
+        if name == "current_a":
+            band_sd = float(x.std() * math.sqrt(psd[(f >= 1e3) & (f < 3e3)].sum() / psd.sum()))
+    return band_sd
+
+
+def smooth_band_steps_per_window(params: SystemParams, amplitude_a: float, frequency_hz: float) -> float:
+    """DP5 steps per pulse window on ``L di/dt = u - R i`` with ``i`` a sinusoid of ``amplitude_a``."""
+    motor, solver = params.motor, params.solver
+    resistance, inductance = motor.armature_resistance_ohm, motor.armature_inductance_h
+    omega = 2.0 * math.pi * frequency_hz
+    lag = math.atan(omega * inductance / resistance)
+    drive_v = amplitude_a * math.hypot(resistance, omega * inductance)
+    widen = math.sqrt(len(system_of(params, "edm").state_names))
+    duration_s = 200 * params.pulse.window_s
+    sol = solve_ivp(lambda t, i: (drive_v * np.sin(omega * t) - resistance * i) / inductance, (0.0, duration_s),
+                    [-amplitude_a * math.sin(lag)], method="RK45", rtol=solver.rtol * widen, atol=solver.atol * widen)
+    return (sol.t.size - 1) / 200
 
 
 def main() -> None:
@@ -89,7 +116,9 @@ def main() -> None:
     )
     base = base.with_solver(base.solver.replace(rtol=1e-8, max_steps=10**9))
     print("1. the noise the servo sees (seed 0, 0.2 s)")
-    noise(base)
+    band_sd = noise(base)
+    print("   with pulse.window_s = 1 ms")
+    noise(base.with_values({"pulse.window_s": 1e-3}))
     print("2. states left out of the error norm (0.5 s, rtol 1e-8)")
     for label, states in (("none", ()), ("the current", FAST), ("the current and the speeds", FAST + SPEEDS),
                           ("every state", ("*",))):
@@ -105,6 +134,9 @@ def main() -> None:
         average = params.with_values({"process.model": "average"})
         label = ", ".join(f"{k.split('.')[1]} {v:g}" for k, v in changes.items() if k != "solver.output_interval_s")
         print(f"  {label or 'preset':<28} {steps(params)} | {steps(average)}")
+    amplitude = math.sqrt(2.0) * band_sd
+    print(f"4. a smooth 2 kHz current of amplitude {amplitude:.2f} A (the 1-3 kHz band's): DP5 needs "
+          f"{smooth_band_steps_per_window(base, amplitude, 2e3):.1f} steps per window")
 
 
 if __name__ == "__main__":
