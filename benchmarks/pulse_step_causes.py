@@ -9,6 +9,8 @@ It prints:
    (:math:`V_{max} \\bar t_d \\sqrt{n} / T`, exponential delays of mean ``t_d`` and ``n``
    pulses per window ``T``), of the filtered voltage, of the armature current, and the
    current's variance by frequency band (Welch, from a 0.2 s run recorded every 10 µs);
+   and the power spectral density of the simulated waveform (sampled every 0.1 µs, at the
+   reference gap) against that of its window means, which is what the servo sees;
 2. **which states hold the step size**: the steps and rejections when a group of states is
    left out of the error norm (its absolute tolerance set to 1e30; a diagnosis only, the
    run is then not accurate in those states). With every state left out, what remains is
@@ -38,9 +40,11 @@ from scipy import signal
 from scipy.integrate import solve_ivp
 
 import edmsim
+from edmsim.components.process.equations import reference_gap_m
 from edmsim.config.blocks import SystemParams
 from edmsim.engine.system import System
 from edmsim.simulation.experiments import system_of
+from edmsim.studies.pulse_analysis import pulse_train
 
 FAST = ("current_a",)
 SPEEDS = ("motor_speed_rad_s", "screw_speed_rad_s")
@@ -95,6 +99,28 @@ def noise(base: SystemParams) -> float:
     return band_sd
 
 
+def waveform_spectrum(params: SystemParams, duration_s: float = 0.2, dt_s: float = 1e-7) -> None:
+    """Prints the PSD of the pulse waveform and of its window means at the reference gap."""
+    pr, window = params.process, params.pulse.window_s
+    table = pulse_train(params, reference_gap_m(params), duration_s)
+    waveform = np.zeros(round(duration_s / dt_s))
+    for start, delay, state in zip(table["start_s"], table["ignition_delay_s"], table["state"], strict=True):
+        ignition = round((start + delay) / dt_s)
+        waveform[round(start / dt_s):ignition] = pr.open_circuit_voltage_v
+        if state != "open":
+            level = pr.short_circuit_voltage_v if state == "short" else pr.arc_voltage_v
+            waveform[ignition:round((start + delay + pr.pulse_on_time_s) / dt_s)] = level
+    per_window = round(window / dt_s)
+    windows = waveform.size // per_window
+    waveform = waveform[: windows * per_window]
+    means = np.repeat(waveform.reshape(windows, per_window).mean(axis=1), per_window)
+    bands = [(300.0, 1e3), (1e3, 3e3), (3e3, 1e4)]
+    for label, x in (("waveform", waveform), ("window means", means)):
+        f, psd = signal.welch(x - x.mean(), fs=1.0 / dt_s, nperseg=2**16)
+        levels = "  ".join(f"{psd[(f >= a) & (f < b)].mean():.3g}" for a, b in bands)
+        print(f"  {label:<13} PSD in 0.3-1 | 1-3 | 3-10 kHz: {levels} V²/Hz")
+
+
 def smooth_band_steps_per_window(params: SystemParams, amplitude_a: float, frequency_hz: float) -> float:
     """DP5 steps per pulse window on ``L di/dt = u - R i`` with ``i`` a sinusoid of ``amplitude_a``."""
     motor, solver = params.motor, params.solver
@@ -117,6 +143,7 @@ def main() -> None:
     base = base.with_solver(base.solver.replace(rtol=1e-8, max_steps=10**9))
     print("1. the noise the servo sees (seed 0, 0.2 s)")
     band_sd = noise(base)
+    waveform_spectrum(base)
     print("   with pulse.window_s = 1 ms")
     noise(base.with_values({"pulse.window_s": 1e-3}))
     print("2. states left out of the error norm (0.5 s, rtol 1e-8)")
