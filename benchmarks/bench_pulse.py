@@ -7,10 +7,12 @@ Side by side in one run, interleaved (CPU time of this process, median of the re
 
 each with ``process.model = "average"`` and ``"pulse"``, at the preset's rtol (1e-8) and at
 1e-6. It prints the cost ratio pulse / average (the issue's target: at most 10x), the ODE
-steps of each, and the pulses simulated per CPU second. Kernels are compiled (or loaded)
+step attempts of each (and the pulse model's per pulse window, and its mode changes), and the
+pulses simulated per CPU second; ``pulse_step_causes.py`` says where the steps go. Kernels are compiled (or loaded)
 before the clock starts.
 
-Run: ``python benchmarks/bench_pulse.py`` (``--quick``: the 0.5 s runs only).
+Run: ``python benchmarks/bench_pulse.py`` (``--quick``: the 0.5 s runs only; ``name=value``
+arguments change the preset for both models, e.g. ``pulse.window_s=1e-3``).
 """
 
 from __future__ import annotations
@@ -42,13 +44,15 @@ def compare(label: str, base: SystemParams, repeats: int) -> None:
     cost = {name: statistics.median(values) for name, values in times.items()}
     pulses = sum(results["pulse"][f"pulses_{s}"][-1] for s in ("open", "normal", "arc", "short"))
     steps = {name: r.stats["steps"] + r.stats["rejected_steps"] for name, r in results.items()}
+    windows = base.experiment.edm_duration_s / base.pulse.window_s
     print(f"{label:<34} pulse/average {cost['pulse'] / cost['average']:6.1f}x   "
-          f"steps {steps['average']:>8} / {steps['pulse']:>8}   "
-          f"{pulses / cost['pulse']:>9.3g} pulses per CPU second")
+          f"steps {steps['average']:>8} / {steps['pulse']:>8} ({steps['pulse'] / windows:4.1f} per window, "
+          f"{results['pulse'].stats['events']} mode changes)   {pulses / cost['pulse']:>9.3g} pulses per CPU second")
 
 
 def main() -> None:
-    preset = edmsim.lee2016()
+    overrides = {key: float(value) for key, _, value in (arg.partition("=") for arg in sys.argv[1:] if "=" in arg)}
+    preset = edmsim.lee2016().with_values(overrides)
     quick = "--quick" in sys.argv
     cases = [("edm, 0.5 s", {"experiment.edm_duration_s": 0.5, "solver.output_interval_s": 1e-4}, 3)]
     if not quick:

@@ -147,8 +147,8 @@ def main() -> None:
     print("   with pulse.window_s = 1 ms")
     noise(base.with_values({"pulse.window_s": 1e-3}))
     print("2. states left out of the error norm (0.5 s, rtol 1e-8)")
-    for label, states in (("none", ()), ("the current", FAST), ("the current and the speeds", FAST + SPEEDS),
-                          ("every state", ("*",))):
+    for label, states in (("none", ()), ("the sensor's filter", ("measured_gap_voltage_v",)), ("the current", FAST),
+                          ("the current and the speeds", FAST + SPEEDS), ("every state", ("*",))):
         with left_out_of_the_error_norm(states):
             print(f"  {label:<28} {steps(base)}")
     print("3. pulse window and sensor filter (0.5 s, rtol 1e-8): pulse model | average model")
