@@ -1,16 +1,24 @@
 """Stepping throughput: environment steps per second of ``edmsim.simulation.envs.EDMGapEnv`` (one
-environment), of ``EDMGapVectorEnv`` (copies in one compiled parallel call), and, side by
-side, of the step a user would otherwise write: SciPy ``solve_ivp`` (RK45, the same
-tolerances) over one control period on the same compiled right-hand side, with the modes
-frozen inside the step (so it does *less* than edmsim's step, which locates every switch).
+environment), of ``EDMGapVectorEnv`` (copies in one compiled parallel call, on 1 and on 2
+numba threads), and, side by side, of the step a user would otherwise write: SciPy
+``solve_ivp`` (RK45, the same tolerances) over one control period on the same compiled
+right-hand side, with the modes frozen inside the step (so it does *less* than edmsim's step,
+which locates every switch).
 
-Run: ``python benchmarks/bench_env.py``. Quote the ratios: these machines are shared.
+The split of one environment's step: the rate of ``Stepper.advance`` (the environment less
+its action check, observation and reward) and of the compiled ``advance`` alone over the same
+periods (the stepper less its session's Python: the period's save, the argument marshalling).
+
+Run: ``python benchmarks/bench_env.py``. Each rate is the best of three timed runs after a
+warm-up. Quote the ratios: these machines are shared.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
+import numba
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -18,60 +26,107 @@ import edmsim
 from edmsim.simulation.envs import EDMGapEnv, EDMGapVectorEnv
 
 STEPS = 5000
+COPIES = (1, 4, 16, 64, 256)
 
 
-def rate(fn, steps: int) -> float:
+def rate(fn: Callable[[int], None], steps: int, repeats: int = 3) -> float:
+    """Calls of ``fn``'s loop per second: the best of ``repeats`` runs of ``steps``."""
     fn(10)  # warm-up (compiles on the first run)
-    t0 = time.perf_counter()
-    fn(steps)
-    return steps / (time.perf_counter() - t0)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn(steps)
+        best = min(best, time.perf_counter() - t0)
+    return steps / best
 
 
-def env_steps(n: int) -> None:
+def _env() -> EDMGapEnv:
     env = EDMGapEnv(time_limit_s=1e9, target_depth_m=1.0)
     env.reset(seed=0)
+    return env
+
+
+def env_steps(env: EDMGapEnv, n: int) -> None:
     action = np.array([0.25], dtype=np.float32)
     for _ in range(n):
         env.step(action)
 
 
+def stepper_steps(env: EDMGapEnv, n: int) -> None:
+    command_v = 0.25 * env.voltage_limit_v
+    for _ in range(n):
+        env.stepper.advance(command_v)
+
+
+def kernel_steps(env: EDMGapEnv, n: int) -> None:
+    """The compiled ``advance`` of the stepper's session over the next ``n`` periods."""
+    s, period_s = env.stepper.session, env.stepper.control_period_s
+    s.p[s.system.param_index("external_command.command_v")] = 0.25 * env.voltage_limit_v
+    advance, t = s.system.module.advance, s.time_s
+    for _ in range(n):
+        advance(s.p, t, t + period_s, t + period_s, 1, *s._settings, s._out, 0, 1, s.sel, s.sig, s.stats, s.work,
+                s.mode, s.mem, s.g, -1, True)
+        t += period_s
+    s.time_s = t
+
+
 def scipy_steps(n: int) -> None:
     env = EDMGapEnv()
     env.reset(seed=0)
-    s = env.stepper
-    mod, p, mode, mem = s.system.module, s._p.copy(), s._mode.copy(), s._mem.copy()
-    p[s._command] = 0.25 * env.voltage_limit_v
+    s = env.stepper.session
+    mod, p, mode, mem = s.system.module, s.p.copy(), s.mode.copy(), s.mem.copy()
+    p[s.system.param_index("external_command.command_v")] = 0.25 * env.voltage_limit_v
     dx = np.empty(s.system.n_states)
 
     def f(t: float, x: np.ndarray) -> np.ndarray:
         mod.rhs(t, x, mode, mem, p, dx)
         return dx.copy()
 
-    y, t = s._work[0].copy(), 0.0
-    solver = env.base.solver
+    y, t = s.work[0].copy(), 0.0
+    solver, period_s = env.base.solver, env.stepper.control_period_s
+    atol = s.system.atol(solver)
     for _ in range(n):
-        sol = solve_ivp(f, (t, t + s.control_period_s), y, method="RK45", rtol=solver.rtol, atol=s._atol)
-        y, t = sol.y[:, -1], t + s.control_period_s
+        sol = solve_ivp(f, (t, t + period_s), y, method="RK45", rtol=solver.rtol, atol=atol)
+        y, t = sol.y[:, -1], t + period_s
+
+
+def vector_rate(n: int, threads: int) -> float:
+    """Environment steps per second of ``n`` copies (lockstep) on ``threads`` numba threads."""
+    vector = EDMGapVectorEnv(n, time_limit_s=1e9, target_depth_m=1.0)
+    vector.reset(seed=0)
+    actions = np.full((n, 1), 0.25, dtype=np.float32)
+
+    def vector_steps(k: int) -> None:
+        for _ in range(k):
+            vector.step(actions)
+
+    numba.set_num_threads(threads)
+    try:
+        return rate(vector_steps, max(200, 4000 // n)) * n
+    finally:
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
 
 def main() -> None:
-    single = rate(env_steps, STEPS)
+    env = _env()
+    single = rate(lambda n: env_steps(env, n), STEPS)
+    stepper = rate(lambda n: stepper_steps(env, n), STEPS)
+    kernel = rate(lambda n: kernel_steps(env, n), STEPS)
     peer = rate(scipy_steps, 500)
-    print(f"EDMGapEnv, control period 0.2 ms, rtol {edmsim.lee2016().solver.rtol:g}")
-    print(f"{'stepper':<44} {'env steps/s':>12} {'ratio':>8}")
-    print(f"{'edmsim EDMGapEnv (one env)':<44} {single:>12.0f} {1.0:>7.1f}x")
-    print(f"{'SciPy solve_ivp RK45 per step (modes frozen)':<44} {peer:>12.0f} {peer / single:>7.3f}x")
-    for n in (1, 4, 16, 64):
-        vector = EDMGapVectorEnv(n, time_limit_s=1e9, target_depth_m=1.0)
-        vector.reset(seed=0)
-        actions = np.full((n, 1), 0.25, dtype=np.float32)
-
-        def vector_steps(k: int, vector: EDMGapVectorEnv = vector, actions: np.ndarray = actions) -> None:
-            for _ in range(k):
-                vector.step(actions)
-
-        r = rate(vector_steps, 1000) * n
-        print(f"{f'edmsim EDMGapVectorEnv, {n} copies':<44} {r:>12.0f} {r / single:>7.1f}x")
+    print(f"EDMGapEnv, control period 0.2 ms, rtol {edmsim.lee2016().solver.rtol:g}, constant action 0.25")
+    print(f"{'stepper':<48} {'env steps/s':>12} {'ratio':>8}")
+    print(f"{'edmsim EDMGapEnv (one env)':<48} {single:>12.0f} {1.0:>7.1f}x")
+    print(f"{'  its Stepper.advance alone':<48} {stepper:>12.0f} {stepper / single:>7.1f}x")
+    print(f"{'  its compiled advance alone':<48} {kernel:>12.0f} {kernel / single:>7.1f}x")
+    print(f"{'SciPy solve_ivp RK45 per step (modes frozen)':<48} {peer:>12.0f} {peer / single:>7.3f}x")
+    share = (1.0 / single - 1.0 / kernel) * single
+    print(f"Python's share of an env step: {share:.0%} ({(1.0 / single - 1.0 / kernel) * 1e6:.1f} of "
+          f"{1e6 / single:.1f} us)")
+    for threads in (1, 2):
+        for n in COPIES:
+            r = vector_rate(n, threads)
+            label = f"edmsim EDMGapVectorEnv, {n} copies, {threads} thread{'s' if threads > 1 else ''}"
+            print(f"{label:<48} {r:>12.0f} {r / single:>7.1f}x")
 
 
 if __name__ == "__main__":

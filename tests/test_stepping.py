@@ -46,12 +46,15 @@ def _error(signals: dict[str, float], params: SystemParams, experiment: str) -> 
     return params.process.control_gain_m_per_v * (signals["measured_gap_voltage_v"] - reference_voltage_v(params))
 
 
-@pytest.mark.parametrize("experiment", ["servo", "edm"])
+@pytest.mark.parametrize(("experiment", "process"), [("servo", "average"), ("edm", "average"), ("edm", "pulse")])
 def test_a_python_pid_on_the_stepper_reproduces_the_sampled_pid_of_simulate(
-    preset: SystemParams, experiment: str
+    preset: SystemParams, experiment: str, process: str
 ) -> None:
+    """With ``process.model = "pulse"`` the stepper steps the pulse train (its windows are
+    time events inside the periods), so the same seed gives simulate's electrode path."""
     params = preset.with_values({"controller.sample_period_s": PERIOD_S, "solver.output_interval_s": PERIOD_S,
-                                 "experiment.servo_duration_s": 0.1, "experiment.edm_duration_s": 0.1})
+                                 "experiment.servo_duration_s": 0.1, "experiment.edm_duration_s": 0.1,
+                                 "process.model": process})
     reference = edmsim.simulate(params, experiment)
     stepper, pid = Stepper(params, experiment, control_period_s=PERIOD_S), _SampledPID(params)
     signals = stepper.reset()
@@ -71,6 +74,16 @@ def test_reset_restarts_the_same_run_exactly(preset: SystemParams) -> None:
     assert [stepper.step(3.0)["gap_m"] for _ in range(50)] == first
 
 
+def test_reset_refuses_params_of_another_composition(preset: SystemParams) -> None:
+    """The stepper's system holds the process and friction law its params named: new params
+    naming others would be packed into the wrong components, so reset refuses them."""
+    pulse = preset.with_values({"process.model": "pulse"})
+    with pytest.raises(ParameterError, match=r"params\.process\.model = 'pulse' is not allowed in reset: this "
+                                             r"stepper steps 'average'"):
+        Stepper(preset, "edm").reset(pulse)
+    assert Stepper(preset, "servo").reset(pulse)["time_s"] == 0.0  # the servo has no workpiece, so no process
+
+
 def test_stepper_refuses_a_bad_command_and_a_bad_experiment(preset: SystemParams) -> None:
     stepper = Stepper(preset, "servo")
     with pytest.raises(ParameterError, match="command_v = nan is not allowed"):
@@ -79,6 +92,41 @@ def test_stepper_refuses_a_bad_command_and_a_bad_experiment(preset: SystemParams
         Stepper(preset, "open-loop")
     with pytest.raises(ParameterError, match="control_period_s = 0 is not allowed"):
         Stepper(preset, control_period_s=0)
+
+
+def test_an_environment_step_is_a_plain_steppers_period_to_the_bit() -> None:
+    """The environment's step (its short action path, its views of the session's signals)
+    gives exactly what the module docstring defines from a plain Stepper held at the same
+    commands: the float32 signals clipped to the bounds; the depth machined over
+    ``reward_scale_m``, less the penalty when the period ends on the workpiece."""
+    env = EDMGapEnv(target_depth_m=1e-8, time_limit_s=0.06, randomize={"friction.coulomb_torque_nm": 0.3})
+    low, high = env.observation_space.low, env.observation_space.high
+
+    def observed(signals: dict[str, float]) -> np.ndarray:
+        names = ("measured_gap_voltage_v", "electrode_position_m", "electrode_velocity_m_s")
+        return np.clip(np.array([signals[name] for name in names], dtype=np.float32), low, high)
+
+    obs, _ = env.reset(seed=3)
+    plain = Stepper(env.stepper.params, "edm", control_period_s=env.stepper.control_period_s)
+    signals = plain.reset()
+    assert obs.tobytes() == observed(signals).tobytes()
+    w0, shorts = signals["workpiece_position_m"], 0
+    actions = np.random.default_rng(1).uniform(-1.5, 1.5, size=(300, 1)).astype(np.float32)
+    actions[::3] = 1.0  # full feed often enough to reach the workpiece
+    for k, action in enumerate(actions):
+        w_before = signals["workpiece_position_m"]
+        signals = plain.step(float(np.clip(action[0], -1.0, 1.0)) * env.voltage_limit_v)
+        given = action if k % 4 else [float(action[0])]  # the short path and the general one
+        obs, reward, terminated, truncated, info = env.step(given)  # type: ignore[arg-type]
+        w, shorted = signals["workpiece_position_m"], signals["stop_mode"] == 2
+        assert obs.dtype == np.float32 and obs.tobytes() == observed(signals).tobytes()
+        assert reward == (w_before - w) / env.reward_scale_m - env.short_circuit_penalty * shorted
+        assert info == {"time_s": plain.time_s, "depth_m": w0 - w, "short_circuit": shorted}
+        assert terminated == (w0 - w >= 1e-8)
+        shorts += shorted
+        if terminated or truncated:
+            break
+    assert terminated and shorts > 0
 
 
 def test_the_environment_passes_gymnasiums_checker() -> None:

@@ -15,7 +15,7 @@ variants in parallel inside one compiled call.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -144,8 +144,21 @@ class SteppingSession(RunSession):
 
     def __init__(self, system: System, params: SystemParams, held: Mapping[int, float] | None = None) -> None:
         super().__init__(system, system.pack(checked_params(params)), params.solver)
-        self._out = np.zeros((self.sel.size, 1))  # the signals at time_s, a column
-        self._saved = (self.work.copy(), self.mode.copy(), self.mem.copy(), self.g.copy(), self._out.copy())
+        # the state of the run (work rows, modes, memory, guard rows and the signals at time_s, a
+        # column) as views of one block, so that a period saves it and a failure restores it in one copy
+        parts = (self.work, self.mode, self.mem, self.g, np.zeros((self.sel.size, 1)))
+        self._state = np.zeros(sum(part.size for part in parts), np.int64)  # every part has 8-byte items
+        views: list[Any] = []  # each part's dtype and shape, on the block
+        start = 0
+        for part in parts:
+            views.append(self._state[start:start + part.size].view(part.dtype).reshape(part.shape))
+            start += part.size
+        self.work, self.mode, self.mem, self.g, self._out = views
+        self._saved = np.empty_like(self._state)
+        self.row = self._out[:, 0]
+        """The signals at :attr:`time_s`, in the order of ``system.signal_names`` (a view, updated
+        in place by every call)."""
+        self._advance = system.module.advance
         self.reset(params, held)
 
     def reset(self, params: SystemParams, held: Mapping[int, float] | None = None) -> None:
@@ -170,25 +183,17 @@ class SteppingSession(RunSession):
     def advance_to(self, t_end_s: float) -> None:
         """Integrate from :attr:`time_s` to exactly ``t_end_s``, locating every switch inside."""
         t0 = self.time_s
-        self.stats[:] = 0
-        state = (self.work, self.mode, self.mem, self.g, self._out)
-        for saved, now in zip(self._saved, state, strict=True):
-            np.copyto(saved, now)
-        status = self.system.module.advance(  # advance() inlined: this is the hot path of the stepping API
+        self.stats.fill(0)
+        np.copyto(self._saved, self._state)
+        status = self._advance(  # advance() inlined: this is the hot path of the stepping API
             self.p, t0, t_end_s, t_end_s, 1, *self._settings, self._out, 0, 1, self.sel, self.sig, self.stats,
             self.work, self.mode, self.mem, self.g, -1, True,
         )[0]
         if status != S.STATUS_OK:
-            for saved, now in zip(self._saved, state, strict=True):  # back to the start of the period
-                np.copyto(now, saved)
+            np.copyto(self._state, self._saved)  # back to the start of the period
             raise SimulationError(f"step at t = {t0:.6g} s failed at the solver: {S.STATUS_MESSAGES[status]}; "
                                   "the run is back at the start of that step.")
         self.time_s = t_end_s
-
-    @property
-    def row(self) -> np.ndarray:
-        """The signals at :attr:`time_s`, in the order of ``system.signal_names``."""
-        return self._out[:, 0]
 
     @property
     def signals(self) -> dict[str, float]:

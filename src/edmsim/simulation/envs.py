@@ -27,6 +27,7 @@ is imported.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -40,7 +41,7 @@ from edmsim.config.blocks import SystemParams, checked_params
 from edmsim.config.presets import lee2016
 from edmsim.errors import ParameterError, SimulationError
 from edmsim.simulation.operating_point import OperatingPoint
-from edmsim.simulation.stepping import Stepper, _is_number, stepping_system
+from edmsim.simulation.stepping import Stepper, _is_number
 from edmsim.solver import status as S
 
 __all__ = ["ENV_ID", "EDMGapEnv", "EDMGapVectorEnv"]
@@ -96,6 +97,16 @@ def _check_randomize(params: SystemParams, randomize: object) -> dict[str, float
     return {path: float(rel) for path, rel in randomize.items()}
 
 
+def _action(action: object) -> float:
+    """The one action of :class:`EDMGapEnv` clipped to [-1, 1], or a one-sentence refusal; a
+    float array of one finite value, what an agent gives, takes the short way."""
+    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
+        value = float(action[0])
+        if math.isfinite(value):
+            return min(max(value, -1.0), 1.0)
+    return float(np.clip(_action_values(action, 1, "action")[0], -1.0, 1.0))
+
+
 def _action_values(action: object, n: int, name: str) -> np.ndarray:
     """``action`` as ``n`` finite numbers (one per copy), or a one-sentence refusal."""
     try:
@@ -139,37 +150,40 @@ class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
         """The depth steady machining at the reference gap removes in one control period (m):
         the reward's unit (see the module docstring)."""
         names = self.stepper.system.signal_names
-        self._obs_index = [names.index(n) for n in _OBSERVED]
+        self._obs_index = np.array([names.index(n) for n in _OBSERVED])
         self._w_index, self._stop_index = names.index("workpiece_position_m"), names.index("stop_mode")
+        self._row = self.stepper.row  # a view of the session's signals, updated in place by every step
+        self._time_limit_end_s = self.time_limit_s * (1 - 1e-12)
         self.voltage_limit_v = input_range_v(self.base)  # an action of +-1 is the whole amplifier input range
         low, high = _bounds(self.base, self.target_depth_m)
         self.observation_space: spaces.Box = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
     def _observation(self) -> np.ndarray:
-        obs = self.stepper.row[self._obs_index].astype(np.float32)
-        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+        obs = self._row[self._obs_index].astype(np.float32)
+        return obs.clip(self.observation_space.low, self.observation_space.high, out=obs)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.stepper.reset(_scatter(self.base, self.randomize, self.np_random))
-        self._w0 = float(self.stepper.row[self._w_index])
+        self._w0 = float(self._row[self._w_index])
         return self._observation(), {"time_s": 0.0, "depth_m": 0.0}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        u = float(np.clip(_action_values(action, 1, "action")[0], -1.0, 1.0)) * self.voltage_limit_v
-        w_before = float(self.stepper.row[self._w_index])
+        u = _action(action) * self.voltage_limit_v
+        row = self._row
+        w_before = float(row[self._w_index])
         self.stepper.advance(u)
-        row = self.stepper.row
-        removed_m = w_before - float(row[self._w_index])
-        shorted = float(row[self._stop_index] == 2)  # on the workpiece at the end of the period
-        reward = removed_m / self.reward_scale_m - self.short_circuit_penalty * shorted
-        depth = self._w0 - float(row[self._w_index])
+        w = float(row[self._w_index])
+        shorted = row[self._stop_index] == 2  # on the workpiece at the end of the period
+        reward = (w_before - w) / self.reward_scale_m - self.short_circuit_penalty * float(shorted)
+        depth = self._w0 - w
         terminated = depth >= self.target_depth_m
-        truncated = not terminated and self.stepper.time_s >= self.time_limit_s * (1 - 1e-12)
-        return self._observation(), reward, terminated, truncated, {"time_s": self.stepper.time_s, "depth_m": depth,
+        time_s = self.stepper.time_s
+        truncated = not terminated and time_s >= self._time_limit_end_s
+        return self._observation(), reward, terminated, truncated, {"time_s": time_s, "depth_m": depth,
                                                                    "short_circuit": bool(shorted)}
 
 
@@ -192,8 +206,11 @@ class EDMGapVectorEnv(VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
-        system = stepping_system("edm", friction=self.env.base.friction.kind)
+        system = self.env.stepper.system  # the process and the friction law that params name
         self._system, self._mod = system, system.module
+        solver = self.env.base.solver
+        self._settings = (solver.rtol, system.atol(solver), solver.max_step_s, int(solver.max_steps),
+                          S.METHODS[solver.method])
         n = num_envs
         self._p = np.zeros((n, system.n_params))
         self._work = np.zeros((n, self._mod.N_WORK, system.n_states))
@@ -220,7 +237,7 @@ class EDMGapVectorEnv(VectorEnv):
 
     def _observations(self) -> np.ndarray:
         obs = self._out[:, self.env._obs_index, 0].astype(np.float32)
-        return np.clip(obs, self.single_observation_space.low, self.single_observation_space.high)
+        return obs.clip(self.single_observation_space.low, self.single_observation_space.high, out=obs)
 
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
@@ -231,6 +248,21 @@ class EDMGapVectorEnv(VectorEnv):
             self._reset_one(k)
         self._done[:] = False
         return self._observations(), {}
+
+    def _advance(self, sel: slice | np.ndarray, t_end_s: float) -> None:
+        """Advance the copies ``sel`` (all at one time) to ``t_end_s`` in one compiled call."""
+        gather = not isinstance(sel, slice)  # an index array gathers copies, a slice views them
+        p, work, mode, mem, out, stats, g, status = (
+            buffer[sel] for buffer in
+            (self._p, self._work, self._mode, self._mem, self._out, self._stats, self._g, self._status))
+        t0 = float(self._time[sel][0])
+        self._mod.advance_batch(p, t0, t_end_s, *self._settings, out, stats, work, mode, mem, g, status)
+        if np.any(status != S.STATUS_OK):
+            raise SimulationError(f"a copy failed at the solver at t = {t0:.6g} s: "
+                                  f"{S.STATUS_MESSAGES[int(status[status != 0][0])]}.")
+        if gather:
+            self._work[sel], self._mode[sel], self._mem[sel], self._out[sel] = work, mode, mem, out
+        self._time[sel], self._steps[sel] = t_end_s, self._steps[sel] + 1
 
     def _seeds(self, seed: object) -> list[int | None]:
         """One seed per copy: none, ``seed + k``, or a list of one per copy."""
@@ -255,24 +287,16 @@ class EDMGapVectorEnv(VectorEnv):
         restart = self._done.copy()
         for k in np.flatnonzero(restart):
             self._reset_one(int(k))
-        u = np.clip(values, -1.0, 1.0) * self.env.voltage_limit_v
-        self._p[:, self._command] = u
+        self._p[:, self._command] = np.clip(values, -1.0, 1.0) * self.env.voltage_limit_v
         w_before = self._out[:, self.env._w_index, 0].copy()
-        solver = self.env.base.solver
-        t1 = (self._steps + 1) * self.env.stepper.control_period_s
+        period_s = self.env.stepper.control_period_s
         running = ~restart
-        for t_end in np.unique(t1[running]):  # copies that started together advance together
-            sel = np.flatnonzero(running & (t1 == t_end))
-            work, mode, mem, out = self._work[sel], self._mode[sel], self._mem[sel], self._out[sel]
-            status = np.zeros(sel.size, np.int64)
-            self._mod.advance_batch(self._p[sel], self._time[sel[0]], t_end, solver.rtol, self._system.atol(solver),
-                                    solver.max_step_s, int(solver.max_steps), S.METHODS[solver.method], out,
-                                    self._stats[sel], work, mode, mem, self._g[sel], status)
-            if np.any(status != S.STATUS_OK):
-                raise SimulationError(f"a copy failed at the solver at t = {self._time[sel[0]]:.6g} s: "
-                                      f"{S.STATUS_MESSAGES[int(status[status != 0][0])]}.")
-            self._work[sel], self._mode[sel], self._mem[sel], self._out[sel] = work, mode, mem, out
-            self._time[sel], self._steps[sel] = t_end, self._steps[sel] + 1
+        if not restart.any() and (self._steps == self._steps[0]).all():  # all at one time: no copies to gather
+            self._advance(slice(None), (int(self._steps[0]) + 1) * period_s)
+        else:
+            t1 = (self._steps + 1) * period_s
+            for t_end in np.unique(t1[running]):  # copies that started together advance together
+                self._advance(np.flatnonzero(running & (t1 == t_end)), float(t_end))
         w = self._out[:, self.env._w_index, 0]
         shorted = (self._out[:, self.env._stop_index, 0] == 2).astype(float)
         rewards = np.where(running, (w_before - w) / self.env.reward_scale_m - self.env.short_circuit_penalty * shorted,

@@ -2,12 +2,14 @@
 command from Python, so that any Python controller or RL agent can drive the compiled model.
 
 The system is the servo drive with an :mod:`external command <edmsim.components.external_command>`
-as its input, plus the averaged process and the gap-voltage sensor in the ``edm``
-experiment. Between calls the command is held (zero-order hold), as a sampled controller's.
+as its input and the friction law ``friction.kind`` names, plus the EDM process that
+``process.model`` names and the gap-voltage sensor in the ``edm`` experiment. Between calls
+the command is held (zero-order hold), as a sampled controller's.
 """
 
 from __future__ import annotations
 
+import math
 import numbers
 from functools import cache
 
@@ -60,10 +62,13 @@ class Stepper:
     0.0001
 
     ``signals`` maps every signal name of the system (SI, unit in the name) to its value
-    at the end of the period; ``state`` the continuous states. The solver settings are
-    ``params.solver`` (its ``output_interval_s`` is not used). ``model`` holds for every
-    :meth:`reset`, new parameters included. A step that fails at the solver raises
-    :class:`~edmsim.simulation.result.SimulationError` and leaves the stepper as it was before it.
+    at the end of the period; ``state`` the continuous states. The system has the friction
+    law of ``params.friction.kind`` and, in ``edm``, the process of ``params.process.model``
+    (the pulse train's windows are time events, located inside each period as ``simulate``
+    locates them). The solver settings are ``params.solver`` (its ``output_interval_s`` is
+    not used). ``model`` holds for every :meth:`reset`, new parameters included. A step that
+    fails at the solver raises :class:`~edmsim.simulation.result.SimulationError` and leaves
+    the stepper as it was before it.
     It advances a :class:`~edmsim.engine.session.SteppingSession` (``session``).
     """
 
@@ -76,7 +81,8 @@ class Stepper:
             raise ParameterError(
                 f"control_period_s = {control_period_s!r} is not allowed: it must be a finite number > 0."
             )
-        self.system = stepping_system(experiment, friction=params.friction.kind)
+        self.experiment = experiment
+        self.system = stepping_system(experiment, **_composition(params, experiment))
         self.control_period_s = float(control_period_s)
         self._command = self.system.param_index("external_command.command_v")
         self.model: Model = model
@@ -95,8 +101,17 @@ class Stepper:
 
     def reset(self, params: SystemParams | None = None) -> dict[str, float]:
         """Back to t = 0 (with new ``params`` if given, on the stepper's ``model``); returns
-        the signals at the start."""
-        self.session.reset(self.params if params is None else checked_params(params).model(self.model))
+        the signals at the start. New ``params`` must name the stepper's composition (its
+        friction law and, in ``edm``, its process model)."""
+        if params is not None:
+            stepped = _composition(self.params, self.experiment)
+            for field, value in _composition(checked_params(params), self.experiment).items():
+                if value != stepped[field]:
+                    raise ParameterError(
+                        f"{_FIELDS[field]} = {value!r} is not allowed in reset: this stepper steps {stepped[field]!r}; "
+                        "build a new Stepper for another composition."
+                    )
+        self.session.reset(self.params if params is None else params.model(self.model))
         self._steps = 0
         return self.signals
 
@@ -107,10 +122,10 @@ class Stepper:
 
     def advance(self, command_v: float) -> None:
         """:meth:`step` without building the signal dict (read :attr:`row` for speed)."""
-        if not _is_number(command_v):
+        if type(command_v) is not float and not _is_number(command_v):  # a float first: the hot path
             raise ParameterError(f"command_v = {command_v!r:.80} has the wrong type: expected a number (volts).")
         command = float(command_v)
-        if not np.isfinite(command):
+        if not math.isfinite(command):
             raise ParameterError(f"command_v = {command_v!r} is not allowed: it must be a finite voltage.")
         self.session.p[self._command] = command
         self.session.advance_to((self._steps + 1) * self.control_period_s)
@@ -130,6 +145,16 @@ class Stepper:
     def state(self) -> dict[str, float]:
         """The continuous states, by name."""
         return self.session.state
+
+
+_FIELDS = {"process": "params.process.model", "friction": "params.friction.kind"}
+
+
+def _composition(params: SystemParams, experiment: str) -> dict[str, str]:
+    """The components ``params`` name for :func:`stepping_system` (no process without a workpiece)."""
+    if experiment == "servo":
+        return {"friction": params.friction.kind}
+    return {"process": params.process.model, "friction": params.friction.kind}
 
 
 def _is_number(value: object) -> bool:
