@@ -172,9 +172,15 @@ def test_randomised_plants_follow_the_seed() -> None:
         EDMGapEnv(randomize={"controller.kp_v_per_m": 0.1})
 
 
-def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_step() -> None:
-    vector = EDMGapVectorEnv(3, target_depth_m=1e-9, time_limit_s=0.01)
-    singles = [EDMGapEnv(target_depth_m=1e-9, time_limit_s=0.01) for _ in range(3)]
+@pytest.mark.parametrize("process", ["average", "pulse"])
+def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_step(
+    preset: SystemParams, process: str
+) -> None:
+    """Both step the composition the params name (the pulse train too, same seed, same pulses)."""
+    params = preset.with_values({"process.model": process})
+    vector = EDMGapVectorEnv(3, params, target_depth_m=1e-9, time_limit_s=0.01)
+    singles = [EDMGapEnv(params, target_depth_m=1e-9, time_limit_s=0.01) for _ in range(3)]
+    assert ("pulses_drawn" in vector.env.stepper.system.signal_names) == (process == "pulse")
     obs, _ = vector.reset(seed=0)
     assert np.array_equal(obs, np.stack([e.reset(seed=k)[0] for k, e in enumerate(singles)]))
     actions = np.array([[0.3], [0.5], [1.0]], dtype=np.float32)

@@ -116,8 +116,8 @@ def _action_values(action: object, n: int, name: str) -> np.ndarray:
     if values.size != n:
         raise ParameterError(f"{name} has {values.size} values (shape {values.shape}): expected {n}, one per copy.")
     values = values.reshape(n)
-    bad = np.flatnonzero(~np.isfinite(values))
-    if bad.size:
+    if not np.isfinite(values).all():
+        bad = np.flatnonzero(~np.isfinite(values))
         where = f"{name}[{bad[0]}]" if n > 1 else name
         raise ParameterError(f"{where} = {float(values[bad[0]])!r} is not allowed: an action must be a finite "
                              "number in [-1, 1] (beyond it is clipped).")
@@ -189,7 +189,10 @@ class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
 
 class EDMGapVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`EDMGapEnv`, advanced in one compiled parallel call;
-    each copy resets itself when it ends (Gymnasium's next-step autoreset)."""
+    each copy resets itself when it ends (Gymnasium's next-step autoreset). A step that fails
+    at the solver raises :class:`~edmsim.errors.SimulationError`; :meth:`reset` then starts over.
+    The call runs on numba's threads (``numba.set_num_threads``): on a loaded machine one
+    thread can be the faster (see the stepping page of the docs)."""
 
     def __init__(self, num_envs: int, params: SystemParams | None = None, *, control_period_s: float = 2e-4,
                  target_depth_m: float = 1e-6, time_limit_s: float = 2.0, short_circuit_penalty: float = 1.0,
@@ -224,6 +227,7 @@ class EDMGapVectorEnv(VectorEnv):
         self._steps = np.zeros(n, np.int64)
         self._w0 = np.zeros(n)
         self._done = np.zeros(n, bool)
+        self._lockstep = True  # every copy at the same time: one compiled call on the whole buffers
         self._command = system.param_index("external_command.command_v")
         self._rngs: list[np.random.Generator] = []
 
@@ -247,22 +251,24 @@ class EDMGapVectorEnv(VectorEnv):
         for k in range(self.num_envs):
             self._reset_one(k)
         self._done[:] = False
+        self._lockstep = True
         return self._observations(), {}
 
-    def _advance(self, sel: slice | np.ndarray, t_end_s: float) -> None:
-        """Advance the copies ``sel`` (all at one time) to ``t_end_s`` in one compiled call."""
-        gather = not isinstance(sel, slice)  # an index array gathers copies, a slice views them
-        p, work, mode, mem, out, stats, g, status = (
-            buffer[sel] for buffer in
-            (self._p, self._work, self._mode, self._mem, self._out, self._stats, self._g, self._status))
-        t0 = float(self._time[sel][0])
+    def _advance(self, sel: np.ndarray | None, t_end_s: float) -> None:
+        """Advance the copies ``sel`` (default: all; all at one time) to ``t_end_s`` in one compiled call."""
+        whole = (self._p, self._out, self._stats, self._work, self._mode, self._mem, self._g, self._status)
+        p, out, stats, work, mode, mem, g, status = whole if sel is None else (buffer[sel] for buffer in whole)
+        t0 = float(self._time[0 if sel is None else sel[0]])
         self._mod.advance_batch(p, t0, t_end_s, *self._settings, out, stats, work, mode, mem, g, status)
-        if np.any(status != S.STATUS_OK):
+        if status.any():
+            self._rngs = []  # the copies are where the failure left them: step() wants a reset() first
             raise SimulationError(f"a copy failed at the solver at t = {t0:.6g} s: "
-                                  f"{S.STATUS_MESSAGES[int(status[status != 0][0])]}.")
-        if gather:
+                                  f"{S.STATUS_MESSAGES[int(status[status != S.STATUS_OK][0])]}; reset() to go on.")
+        if sel is None:
+            self._time[:], self._steps[:] = t_end_s, self._steps + 1
+        else:  # the gathered copies back into the buffers
             self._work[sel], self._mode[sel], self._mem[sel], self._out[sel] = work, mode, mem, out
-        self._time[sel], self._steps[sel] = t_end_s, self._steps[sel] + 1
+            self._time[sel], self._steps[sel] = t_end_s, self._steps[sel] + 1
 
     def _seeds(self, seed: object) -> list[int | None]:
         """One seed per copy: none, ``seed + k``, or a list of one per copy."""
@@ -283,26 +289,33 @@ class EDMGapVectorEnv(VectorEnv):
         reset instead (its action ignored, reward 0), as Gymnasium's next-step autoreset."""
         values = _action_values(actions, self.num_envs, "actions")
         if not self._rngs:
-            raise ParameterError("the environment has not been reset: call reset() before step().")
-        restart = self._done.copy()
-        for k in np.flatnonzero(restart):
+            raise ParameterError("the environment has not been reset since it was built or its last step failed: "
+                                 "call reset() before step().")
+        restart = self._done  # the copies that ended on the previous step
+        restarting = bool(restart.any())
+        for k in np.flatnonzero(restart) if restarting else ():
             self._reset_one(int(k))
-        self._p[:, self._command] = np.clip(values, -1.0, 1.0) * self.env.voltage_limit_v
-        w_before = self._out[:, self.env._w_index, 0].copy()
-        period_s = self.env.stepper.control_period_s
+        self._p[:, self._command] = values.clip(-1.0, 1.0) * self.env.voltage_limit_v
+        env, w_index = self.env, self.env._w_index
+        w_before = self._out[:, w_index, 0].copy()
+        period_s = env.stepper.control_period_s
         running = ~restart
-        if not restart.any() and (self._steps == self._steps[0]).all():  # all at one time: no copies to gather
-            self._advance(slice(None), (int(self._steps[0]) + 1) * period_s)
+        if self._lockstep and not restarting:  # the whole buffers in one call, no copies to gather
+            self._advance(None, (int(self._steps[0]) + 1) * period_s)
         else:
             t1 = (self._steps + 1) * period_s
             for t_end in np.unique(t1[running]):  # copies that started together advance together
                 self._advance(np.flatnonzero(running & (t1 == t_end)), float(t_end))
-        w = self._out[:, self.env._w_index, 0]
-        shorted = (self._out[:, self.env._stop_index, 0] == 2).astype(float)
-        rewards = np.where(running, (w_before - w) / self.env.reward_scale_m - self.env.short_circuit_penalty * shorted,
-                           0.0)
-        terminated = running & ((self._w0 - w) >= self.env.target_depth_m)
-        truncated = running & ~terminated & (self._time >= self.env.time_limit_s * (1 - 1e-12))
+            self._lockstep = bool((self._steps == self._steps[0]).all())
+        w = self._out[:, w_index, 0]
+        shorted = (self._out[:, env._stop_index, 0] == 2).astype(float)
+        rewards = (w_before - w) / env.reward_scale_m - env.short_circuit_penalty * shorted
+        terminated = (self._w0 - w) >= env.target_depth_m
+        truncated = ~terminated & (self._time >= env._time_limit_end_s)
+        if restarting:  # a copy reset on this step ends nothing and earns nothing
+            rewards = np.where(running, rewards, 0.0)
+            terminated &= running
+            truncated &= running
         self._done = terminated | truncated
         return self._observations(), rewards, terminated, truncated, {}
 
