@@ -10,7 +10,9 @@ its action check, observation and reward) and of the compiled ``advance`` alone 
 periods (the stepper less its session's Python: the period's save, the argument marshalling).
 
 Run: ``python benchmarks/bench_env.py``. Each rate is the best of three timed runs after a
-warm-up. Quote the ratios: these machines are shared.
+warm-up; the split of a step is also given in CPU time (``time.thread_time``, the best of
+five runs of 3 000 steps), which other jobs on the machine disturb less. Quote the ratios:
+these machines are shared.
 """
 
 from __future__ import annotations
@@ -29,14 +31,15 @@ STEPS = 5000
 COPIES = (1, 4, 16, 64, 256)
 
 
-def rate(fn: Callable[[int], None], steps: int, repeats: int = 3) -> float:
-    """Calls of ``fn``'s loop per second: the best of ``repeats`` runs of ``steps``."""
+def rate(fn: Callable[[int], None], steps: int, repeats: int = 3,
+         clock: Callable[[], float] = time.perf_counter) -> float:
+    """Calls of ``fn``'s loop per second of ``clock``: the best of ``repeats`` runs of ``steps``."""
     fn(10)  # warm-up (compiles on the first run)
     best = np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn(steps)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return steps / best
 
 
@@ -119,9 +122,10 @@ def main() -> None:
     print(f"{'  its Stepper.advance alone':<48} {stepper:>12.0f} {stepper / single:>7.1f}x")
     print(f"{'  its compiled advance alone':<48} {kernel:>12.0f} {kernel / single:>7.1f}x")
     print(f"{'SciPy solve_ivp RK45 per step (modes frozen)':<48} {peer:>12.0f} {peer / single:>7.3f}x")
-    share = (1.0 / single - 1.0 / kernel) * single
-    print(f"Python's share of an env step: {share:.0%} ({(1.0 / single - 1.0 / kernel) * 1e6:.1f} of "
-          f"{1e6 / single:.1f} us)")
+    step_us = 1e6 / rate(lambda n: env_steps(env, n), 3000, 5, time.thread_time)  # CPU time: less load noise
+    kernel_us = 1e6 / rate(lambda n: kernel_steps(env, n), 3000, 5, time.thread_time)
+    print(f"one env step: {step_us:.2f} us of CPU time, {kernel_us:.2f} us the compiled advance, "
+          f"{step_us - kernel_us:.2f} us ({(step_us - kernel_us) / step_us:.0%}) Python")
     for threads in (1, 2):
         for n in COPIES:
             r = vector_rate(n, threads)
