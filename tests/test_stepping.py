@@ -200,6 +200,21 @@ def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_s
     assert vector.observation_space.shape == (3, 3) and vector.action_space.shape == (3, 1)
 
 
+def test_a_vector_step_that_fails_at_the_solver_wants_a_reset(preset: SystemParams) -> None:
+    """A failed compiled call leaves the copies where the failure left them, so the vector
+    environment refuses to step on until a reset, which starts the copies afresh."""
+    with pytest.warns(edmsim.PlausibilityWarning):
+        starved = preset.with_values({"solver.max_steps": 1})  # too few steps for one period
+    vector = EDMGapVectorEnv(2, starved)
+    obs, _ = vector.reset(seed=0)
+    actions = np.full((2, 1), 0.5, dtype=np.float32)
+    with pytest.raises(edmsim.SimulationError, match="max_steps"):
+        vector.step(actions)
+    with pytest.raises(ParameterError, match=r"its last step failed: call reset\(\) before step\(\)"):
+        vector.step(actions)
+    assert np.array_equal(vector.reset(seed=0)[0], obs)
+
+
 def test_the_environment_is_registered_with_gymnasium() -> None:
     import gymnasium as gym
 

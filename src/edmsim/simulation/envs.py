@@ -36,6 +36,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import VectorEnv
 
+from edmsim.compiler.jit import jit
 from edmsim.components.servo_drive import input_range_v
 from edmsim.config.blocks import SystemParams, checked_params
 from edmsim.config.presets import lee2016
@@ -122,6 +123,33 @@ def _action_values(action: object, n: int, name: str) -> np.ndarray:
         raise ParameterError(f"{where} = {float(values[bad[0]])!r} is not allowed: an action must be a finite "
                              "number in [-1, 1] (beyond it is clipped).")
     return values
+
+
+@jit
+def _copies_outcome(out: np.ndarray, obs_index: np.ndarray, w_index: int, stop_index: int, low: np.ndarray,
+                    high: np.ndarray, w_before: np.ndarray, w0: np.ndarray, time_s: np.ndarray, running: np.ndarray,
+                    reward_scale_m: float, penalty: float, target_depth_m: float, time_limit_end_s: float,
+                    obs: np.ndarray, rewards: np.ndarray, terminated: np.ndarray, truncated: np.ndarray) -> None:
+    """The step's outcome for every copy, as :meth:`EDMGapEnv.step` gives it for one (the
+    module docstring), into ``obs``, ``rewards``, ``terminated`` and ``truncated``: in one
+    compiled call, where numpy would take twenty small ones. A copy that is not ``running``
+    (reset on this step) earns 0 and ends nothing. The observation is numpy's ``clip`` of the
+    float32 signal: NaN stays, and ``x > low ? x : low``, then ``x < high ? x : high``."""
+    for k in range(out.shape[0]):
+        for j in range(obs_index.shape[0]):
+            x = np.float32(out[k, obs_index[j], 0])
+            if x == x:
+                x = x if x > low[j] else low[j]
+                x = x if x < high[j] else high[j]
+            obs[k, j] = x
+        if not running[k]:
+            rewards[k], terminated[k], truncated[k] = 0.0, False, False
+            continue
+        w = out[k, w_index, 0]
+        shorted = 1.0 if out[k, stop_index, 0] == 2.0 else 0.0  # on the workpiece at the end of the period
+        rewards[k] = (w_before[k] - w) / reward_scale_m - penalty * shorted
+        terminated[k] = w0[k] - w >= target_depth_m
+        truncated[k] = not terminated[k] and time_s[k] >= time_limit_end_s
 
 
 class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -307,18 +335,14 @@ class EDMGapVectorEnv(VectorEnv):
             for t_end in np.unique(t1[running]):  # copies that started together advance together
                 self._advance(np.flatnonzero(running & (t1 == t_end)), float(t_end))
             self._lockstep = bool((self._steps == self._steps[0]).all())
-        w = self._out[:, w_index, 0]
-        shorted = (self._out[:, env._stop_index, 0] == 2).astype(float)
-        rewards = (w_before - w) / env.reward_scale_m - env.short_circuit_penalty * shorted
-        terminated = (self._w0 - w) >= env.target_depth_m
-        truncated = ~terminated & (self._time >= env._time_limit_end_s)
-        if restarting:  # a copy reset on this step ends nothing and earns nothing
-            rewards = np.where(running, rewards, 0.0)
-            terminated &= running
-            truncated &= running
+        n, space = self.num_envs, self.single_observation_space
+        obs, rewards = np.empty((n, space.shape[0]), np.float32), np.empty(n)
+        terminated, truncated = np.empty(n, bool), np.empty(n, bool)
+        _copies_outcome(self._out, env._obs_index, w_index, env._stop_index, space.low, space.high, w_before,
+                        self._w0, self._time, running, env.reward_scale_m, env.short_circuit_penalty,
+                        env.target_depth_m, env._time_limit_end_s, obs, rewards, terminated, truncated)
         self._done = terminated | truncated
-        return self._observations(), rewards, terminated, truncated, {}
-
+        return obs, rewards, terminated, truncated, {}
 
 if ENV_ID not in gym.registry:
     gym.register(id=ENV_ID, entry_point="edmsim.simulation.envs:EDMGapEnv")
