@@ -46,12 +46,15 @@ def _error(signals: dict[str, float], params: SystemParams, experiment: str) -> 
     return params.process.control_gain_m_per_v * (signals["measured_gap_voltage_v"] - reference_voltage_v(params))
 
 
-@pytest.mark.parametrize("experiment", ["servo", "edm"])
+@pytest.mark.parametrize(("experiment", "process"), [("servo", "average"), ("edm", "average"), ("edm", "pulse")])
 def test_a_python_pid_on_the_stepper_reproduces_the_sampled_pid_of_simulate(
-    preset: SystemParams, experiment: str
+    preset: SystemParams, experiment: str, process: str
 ) -> None:
+    """With ``process.model = "pulse"`` the stepper steps the pulse train (its windows are
+    time events inside the periods), so the same seed gives simulate's electrode path."""
     params = preset.with_values({"controller.sample_period_s": PERIOD_S, "solver.output_interval_s": PERIOD_S,
-                                 "experiment.servo_duration_s": 0.1, "experiment.edm_duration_s": 0.1})
+                                 "experiment.servo_duration_s": 0.1, "experiment.edm_duration_s": 0.1,
+                                 "process.model": process})
     reference = edmsim.simulate(params, experiment)
     stepper, pid = Stepper(params, experiment, control_period_s=PERIOD_S), _SampledPID(params)
     signals = stepper.reset()
@@ -71,6 +74,16 @@ def test_reset_restarts_the_same_run_exactly(preset: SystemParams) -> None:
     assert [stepper.step(3.0)["gap_m"] for _ in range(50)] == first
 
 
+def test_reset_refuses_params_of_another_composition(preset: SystemParams) -> None:
+    """The stepper's system holds the process and friction law its params named: new params
+    naming others would be packed into the wrong components, so reset refuses them."""
+    pulse = preset.with_values({"process.model": "pulse"})
+    with pytest.raises(ParameterError, match=r"params\.process\.model = 'pulse' is not allowed in reset: this "
+                                             r"stepper steps 'average'"):
+        Stepper(preset, "edm").reset(pulse)
+    assert Stepper(preset, "servo").reset(pulse)["time_s"] == 0.0  # the servo has no workpiece, so no process
+
+
 def test_stepper_refuses_a_bad_command_and_a_bad_experiment(preset: SystemParams) -> None:
     stepper = Stepper(preset, "servo")
     with pytest.raises(ParameterError, match="command_v = nan is not allowed"):
@@ -79,6 +92,41 @@ def test_stepper_refuses_a_bad_command_and_a_bad_experiment(preset: SystemParams
         Stepper(preset, "open-loop")
     with pytest.raises(ParameterError, match="control_period_s = 0 is not allowed"):
         Stepper(preset, control_period_s=0)
+
+
+def test_an_environment_step_is_a_plain_steppers_period_to_the_bit() -> None:
+    """The environment's step (its short action path, its views of the session's signals)
+    gives exactly what the module docstring defines from a plain Stepper held at the same
+    commands: the float32 signals clipped to the bounds; the depth machined over
+    ``reward_scale_m``, less the penalty when the period ends on the workpiece."""
+    env = EDMGapEnv(target_depth_m=1e-8, time_limit_s=0.06, randomize={"friction.coulomb_torque_nm": 0.3})
+    low, high = env.observation_space.low, env.observation_space.high
+
+    def observed(signals: dict[str, float]) -> np.ndarray:
+        names = ("measured_gap_voltage_v", "electrode_position_m", "electrode_velocity_m_s")
+        return np.clip(np.array([signals[name] for name in names], dtype=np.float32), low, high)
+
+    obs, _ = env.reset(seed=3)
+    plain = Stepper(env.stepper.params, "edm", control_period_s=env.stepper.control_period_s)
+    signals = plain.reset()
+    assert obs.tobytes() == observed(signals).tobytes()
+    w0, shorts = signals["workpiece_position_m"], 0
+    actions = np.random.default_rng(1).uniform(-1.5, 1.5, size=(300, 1)).astype(np.float32)
+    actions[::3] = 1.0  # full feed often enough to reach the workpiece
+    for k, action in enumerate(actions):
+        w_before = signals["workpiece_position_m"]
+        signals = plain.step(float(np.clip(action[0], -1.0, 1.0)) * env.voltage_limit_v)
+        given = action if k % 4 else [float(action[0])]  # the short path and the general one
+        obs, reward, terminated, truncated, info = env.step(given)  # type: ignore[arg-type]
+        w, shorted = signals["workpiece_position_m"], signals["stop_mode"] == 2
+        assert obs.dtype == np.float32 and obs.tobytes() == observed(signals).tobytes()
+        assert reward == (w_before - w) / env.reward_scale_m - env.short_circuit_penalty * shorted
+        assert info == {"time_s": plain.time_s, "depth_m": w0 - w, "short_circuit": shorted}
+        assert terminated == (w0 - w >= 1e-8)
+        shorts += shorted
+        if terminated or truncated:
+            break
+    assert terminated and shorts > 0
 
 
 def test_the_environment_passes_gymnasiums_checker() -> None:
@@ -124,9 +172,15 @@ def test_randomised_plants_follow_the_seed() -> None:
         EDMGapEnv(randomize={"controller.kp_v_per_m": 0.1})
 
 
-def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_step() -> None:
-    vector = EDMGapVectorEnv(3, target_depth_m=1e-9, time_limit_s=0.01)
-    singles = [EDMGapEnv(target_depth_m=1e-9, time_limit_s=0.01) for _ in range(3)]
+@pytest.mark.parametrize("process", ["average", "pulse"])
+def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_step(
+    preset: SystemParams, process: str
+) -> None:
+    """Both step the composition the params name (the pulse train too, same seed, same pulses)."""
+    params = preset.with_values({"process.model": process})
+    vector = EDMGapVectorEnv(3, params, target_depth_m=1e-9, time_limit_s=0.01)
+    singles = [EDMGapEnv(params, target_depth_m=1e-9, time_limit_s=0.01) for _ in range(3)]
+    assert ("pulses_drawn" in vector.env.stepper.system.signal_names) == (process == "pulse")
     obs, _ = vector.reset(seed=0)
     assert np.array_equal(obs, np.stack([e.reset(seed=k)[0] for k, e in enumerate(singles)]))
     actions = np.array([[0.3], [0.5], [1.0]], dtype=np.float32)
@@ -144,6 +198,21 @@ def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_s
             assert np.array_equal(obs[k], expected_obs) and rewards[k] == expected_reward
             ended[k] = done
     assert vector.observation_space.shape == (3, 3) and vector.action_space.shape == (3, 1)
+
+
+def test_a_vector_step_that_fails_at_the_solver_wants_a_reset(preset: SystemParams) -> None:
+    """A failed compiled call leaves the copies where the failure left them, so the vector
+    environment refuses to step on until a reset, which starts the copies afresh."""
+    with pytest.warns(edmsim.PlausibilityWarning):
+        starved = preset.with_values({"solver.max_steps": 1})  # too few steps for one period
+    vector = EDMGapVectorEnv(2, starved)
+    obs, _ = vector.reset(seed=0)
+    actions = np.full((2, 1), 0.5, dtype=np.float32)
+    with pytest.raises(edmsim.SimulationError, match="max_steps"):
+        vector.step(actions)
+    with pytest.raises(ParameterError, match=r"its last step failed: call reset\(\) before step\(\)"):
+        vector.step(actions)
+    assert np.array_equal(vector.reset(seed=0)[0], obs)
 
 
 def test_the_environment_is_registered_with_gymnasium() -> None:

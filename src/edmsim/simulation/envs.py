@@ -27,6 +27,7 @@ is imported.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -35,12 +36,13 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import VectorEnv
 
+from edmsim.compiler.jit import jit
 from edmsim.components.servo_drive import input_range_v
 from edmsim.config.blocks import SystemParams, checked_params
 from edmsim.config.presets import lee2016
 from edmsim.errors import ParameterError, SimulationError
 from edmsim.simulation.operating_point import OperatingPoint
-from edmsim.simulation.stepping import Stepper, _is_number, stepping_system
+from edmsim.simulation.stepping import Stepper, _is_number
 from edmsim.solver import status as S
 
 __all__ = ["ENV_ID", "EDMGapEnv", "EDMGapVectorEnv"]
@@ -96,6 +98,16 @@ def _check_randomize(params: SystemParams, randomize: object) -> dict[str, float
     return {path: float(rel) for path, rel in randomize.items()}
 
 
+def _action(action: object) -> float:
+    """The one action of :class:`EDMGapEnv` clipped to [-1, 1], or a one-sentence refusal; a
+    float array of one finite value, what an agent gives, takes the short way."""
+    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
+        value = float(action[0])
+        if math.isfinite(value):
+            return min(max(value, -1.0), 1.0)
+    return float(np.clip(_action_values(action, 1, "action")[0], -1.0, 1.0))
+
+
 def _action_values(action: object, n: int, name: str) -> np.ndarray:
     """``action`` as ``n`` finite numbers (one per copy), or a one-sentence refusal."""
     try:
@@ -105,12 +117,39 @@ def _action_values(action: object, n: int, name: str) -> np.ndarray:
     if values.size != n:
         raise ParameterError(f"{name} has {values.size} values (shape {values.shape}): expected {n}, one per copy.")
     values = values.reshape(n)
-    bad = np.flatnonzero(~np.isfinite(values))
-    if bad.size:
+    if not np.isfinite(values).all():
+        bad = np.flatnonzero(~np.isfinite(values))
         where = f"{name}[{bad[0]}]" if n > 1 else name
         raise ParameterError(f"{where} = {float(values[bad[0]])!r} is not allowed: an action must be a finite "
                              "number in [-1, 1] (beyond it is clipped).")
     return values
+
+
+@jit
+def _copies_outcome(out: np.ndarray, obs_index: np.ndarray, w_index: int, stop_index: int, low: np.ndarray,
+                    high: np.ndarray, w_before: np.ndarray, w0: np.ndarray, time_s: np.ndarray, running: np.ndarray,
+                    reward_scale_m: float, penalty: float, target_depth_m: float, time_limit_end_s: float,
+                    obs: np.ndarray, rewards: np.ndarray, terminated: np.ndarray, truncated: np.ndarray) -> None:
+    """The step's outcome for every copy, as :meth:`EDMGapEnv.step` gives it for one (the
+    module docstring), into ``obs``, ``rewards``, ``terminated`` and ``truncated``: in one
+    compiled call, where numpy would take twenty small ones. A copy that is not ``running``
+    (reset on this step) earns 0 and ends nothing. The observation is numpy's ``clip`` of the
+    float32 signal: NaN stays, and ``x > low ? x : low``, then ``x < high ? x : high``."""
+    for k in range(out.shape[0]):
+        for j in range(obs_index.shape[0]):
+            x = np.float32(out[k, obs_index[j], 0])
+            if x == x:
+                x = x if x > low[j] else low[j]
+                x = x if x < high[j] else high[j]
+            obs[k, j] = x
+        if not running[k]:
+            rewards[k], terminated[k], truncated[k] = 0.0, False, False
+            continue
+        w = out[k, w_index, 0]
+        shorted = 1.0 if out[k, stop_index, 0] == 2.0 else 0.0  # on the workpiece at the end of the period
+        rewards[k] = (w_before[k] - w) / reward_scale_m - penalty * shorted
+        terminated[k] = w0[k] - w >= target_depth_m
+        truncated[k] = not terminated[k] and time_s[k] >= time_limit_end_s
 
 
 class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -139,43 +178,49 @@ class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
         """The depth steady machining at the reference gap removes in one control period (m):
         the reward's unit (see the module docstring)."""
         names = self.stepper.system.signal_names
-        self._obs_index = [names.index(n) for n in _OBSERVED]
+        self._obs_index = np.array([names.index(n) for n in _OBSERVED])
         self._w_index, self._stop_index = names.index("workpiece_position_m"), names.index("stop_mode")
+        self._row = self.stepper.row  # a view of the session's signals, updated in place by every step
+        self._time_limit_end_s = self.time_limit_s * (1 - 1e-12)
         self.voltage_limit_v = input_range_v(self.base)  # an action of +-1 is the whole amplifier input range
         low, high = _bounds(self.base, self.target_depth_m)
         self.observation_space: spaces.Box = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
     def _observation(self) -> np.ndarray:
-        obs = self.stepper.row[self._obs_index].astype(np.float32)
-        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+        obs = self._row[self._obs_index].astype(np.float32)
+        return obs.clip(self.observation_space.low, self.observation_space.high, out=obs)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.stepper.reset(_scatter(self.base, self.randomize, self.np_random))
-        self._w0 = float(self.stepper.row[self._w_index])
+        self._w0 = float(self._row[self._w_index])
         return self._observation(), {"time_s": 0.0, "depth_m": 0.0}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        u = float(np.clip(_action_values(action, 1, "action")[0], -1.0, 1.0)) * self.voltage_limit_v
-        w_before = float(self.stepper.row[self._w_index])
+        u = _action(action) * self.voltage_limit_v
+        row = self._row
+        w_before = float(row[self._w_index])
         self.stepper.advance(u)
-        row = self.stepper.row
-        removed_m = w_before - float(row[self._w_index])
-        shorted = float(row[self._stop_index] == 2)  # on the workpiece at the end of the period
-        reward = removed_m / self.reward_scale_m - self.short_circuit_penalty * shorted
-        depth = self._w0 - float(row[self._w_index])
+        w = float(row[self._w_index])
+        shorted = row[self._stop_index] == 2  # on the workpiece at the end of the period
+        reward = (w_before - w) / self.reward_scale_m - self.short_circuit_penalty * float(shorted)
+        depth = self._w0 - w
         terminated = depth >= self.target_depth_m
-        truncated = not terminated and self.stepper.time_s >= self.time_limit_s * (1 - 1e-12)
-        return self._observation(), reward, terminated, truncated, {"time_s": self.stepper.time_s, "depth_m": depth,
+        time_s = self.stepper.time_s
+        truncated = not terminated and time_s >= self._time_limit_end_s
+        return self._observation(), reward, terminated, truncated, {"time_s": time_s, "depth_m": depth,
                                                                    "short_circuit": bool(shorted)}
 
 
 class EDMGapVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`EDMGapEnv`, advanced in one compiled parallel call;
-    each copy resets itself when it ends (Gymnasium's next-step autoreset)."""
+    each copy resets itself when it ends (Gymnasium's next-step autoreset). A step that fails
+    at the solver raises :class:`~edmsim.errors.SimulationError`; :meth:`reset` then starts over.
+    The call runs on numba's threads (``numba.set_num_threads``): on a loaded machine one
+    thread can be the faster (see the stepping page of the docs)."""
 
     def __init__(self, num_envs: int, params: SystemParams | None = None, *, control_period_s: float = 2e-4,
                  target_depth_m: float = 1e-6, time_limit_s: float = 2.0, short_circuit_penalty: float = 1.0,
@@ -192,8 +237,11 @@ class EDMGapVectorEnv(VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
-        system = stepping_system("edm", friction=self.env.base.friction.kind)
+        system = self.env.stepper.system  # the process and the friction law that params name
         self._system, self._mod = system, system.module
+        solver = self.env.base.solver
+        self._settings = (solver.rtol, system.atol(solver), solver.max_step_s, int(solver.max_steps),
+                          S.METHODS[solver.method])
         n = num_envs
         self._p = np.zeros((n, system.n_params))
         self._work = np.zeros((n, self._mod.N_WORK, system.n_states))
@@ -207,6 +255,7 @@ class EDMGapVectorEnv(VectorEnv):
         self._steps = np.zeros(n, np.int64)
         self._w0 = np.zeros(n)
         self._done = np.zeros(n, bool)
+        self._lockstep = True  # every copy at the same time: one compiled call on the whole buffers
         self._command = system.param_index("external_command.command_v")
         self._rngs: list[np.random.Generator] = []
 
@@ -220,7 +269,7 @@ class EDMGapVectorEnv(VectorEnv):
 
     def _observations(self) -> np.ndarray:
         obs = self._out[:, self.env._obs_index, 0].astype(np.float32)
-        return np.clip(obs, self.single_observation_space.low, self.single_observation_space.high)
+        return obs.clip(self.single_observation_space.low, self.single_observation_space.high, out=obs)
 
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
@@ -230,7 +279,24 @@ class EDMGapVectorEnv(VectorEnv):
         for k in range(self.num_envs):
             self._reset_one(k)
         self._done[:] = False
+        self._lockstep = True
         return self._observations(), {}
+
+    def _advance(self, sel: np.ndarray | None, t_end_s: float) -> None:
+        """Advance the copies ``sel`` (default: all; all at one time) to ``t_end_s`` in one compiled call."""
+        whole = (self._p, self._out, self._stats, self._work, self._mode, self._mem, self._g, self._status)
+        p, out, stats, work, mode, mem, g, status = whole if sel is None else (buffer[sel] for buffer in whole)
+        t0 = float(self._time[0 if sel is None else sel[0]])
+        self._mod.advance_batch(p, t0, t_end_s, *self._settings, out, stats, work, mode, mem, g, status)
+        if status.any():
+            self._rngs = []  # the copies are where the failure left them: step() wants a reset() first
+            raise SimulationError(f"a copy failed at the solver at t = {t0:.6g} s: "
+                                  f"{S.STATUS_MESSAGES[int(status[status != S.STATUS_OK][0])]}; reset() to go on.")
+        if sel is None:
+            self._time[:], self._steps[:] = t_end_s, self._steps + 1
+        else:  # the gathered copies back into the buffers
+            self._work[sel], self._mode[sel], self._mem[sel], self._out[sel] = work, mode, mem, out
+            self._time[sel], self._steps[sel] = t_end_s, self._steps[sel] + 1
 
     def _seeds(self, seed: object) -> list[int | None]:
         """One seed per copy: none, ``seed + k``, or a list of one per copy."""
@@ -251,37 +317,32 @@ class EDMGapVectorEnv(VectorEnv):
         reset instead (its action ignored, reward 0), as Gymnasium's next-step autoreset."""
         values = _action_values(actions, self.num_envs, "actions")
         if not self._rngs:
-            raise ParameterError("the environment has not been reset: call reset() before step().")
-        restart = self._done.copy()
-        for k in np.flatnonzero(restart):
+            raise ParameterError("the environment has not been reset since it was built or its last step failed: "
+                                 "call reset() before step().")
+        restart = self._done  # the copies that ended on the previous step
+        restarting = bool(restart.any())
+        for k in np.flatnonzero(restart) if restarting else ():
             self._reset_one(int(k))
-        u = np.clip(values, -1.0, 1.0) * self.env.voltage_limit_v
-        self._p[:, self._command] = u
-        w_before = self._out[:, self.env._w_index, 0].copy()
-        solver = self.env.base.solver
-        t1 = (self._steps + 1) * self.env.stepper.control_period_s
+        self._p[:, self._command] = values.clip(-1.0, 1.0) * self.env.voltage_limit_v
+        env, w_index = self.env, self.env._w_index
+        w_before = self._out[:, w_index, 0].copy()
+        period_s = env.stepper.control_period_s
         running = ~restart
-        for t_end in np.unique(t1[running]):  # copies that started together advance together
-            sel = np.flatnonzero(running & (t1 == t_end))
-            work, mode, mem, out = self._work[sel], self._mode[sel], self._mem[sel], self._out[sel]
-            status = np.zeros(sel.size, np.int64)
-            self._mod.advance_batch(self._p[sel], self._time[sel[0]], t_end, solver.rtol, self._system.atol(solver),
-                                    solver.max_step_s, int(solver.max_steps), S.METHODS[solver.method], out,
-                                    self._stats[sel], work, mode, mem, self._g[sel], status)
-            if np.any(status != S.STATUS_OK):
-                raise SimulationError(f"a copy failed at the solver at t = {self._time[sel[0]]:.6g} s: "
-                                      f"{S.STATUS_MESSAGES[int(status[status != 0][0])]}.")
-            self._work[sel], self._mode[sel], self._mem[sel], self._out[sel] = work, mode, mem, out
-            self._time[sel], self._steps[sel] = t_end, self._steps[sel] + 1
-        w = self._out[:, self.env._w_index, 0]
-        shorted = (self._out[:, self.env._stop_index, 0] == 2).astype(float)
-        rewards = np.where(running, (w_before - w) / self.env.reward_scale_m - self.env.short_circuit_penalty * shorted,
-                           0.0)
-        terminated = running & ((self._w0 - w) >= self.env.target_depth_m)
-        truncated = running & ~terminated & (self._time >= self.env.time_limit_s * (1 - 1e-12))
+        if self._lockstep and not restarting:  # the whole buffers in one call, no copies to gather
+            self._advance(None, (int(self._steps[0]) + 1) * period_s)
+        else:
+            t1 = (self._steps + 1) * period_s
+            for t_end in np.unique(t1[running]):  # copies that started together advance together
+                self._advance(np.flatnonzero(running & (t1 == t_end)), float(t_end))
+            self._lockstep = bool((self._steps == self._steps[0]).all())
+        n, space = self.num_envs, self.single_observation_space
+        obs, rewards = np.empty((n, space.shape[0]), np.float32), np.empty(n)
+        terminated, truncated = np.empty(n, bool), np.empty(n, bool)
+        _copies_outcome(self._out, env._obs_index, w_index, env._stop_index, space.low, space.high, w_before,
+                        self._w0, self._time, running, env.reward_scale_m, env.short_circuit_penalty,
+                        env.target_depth_m, env._time_limit_end_s, obs, rewards, terminated, truncated)
         self._done = terminated | truncated
-        return self._observations(), rewards, terminated, truncated, {}
-
+        return obs, rewards, terminated, truncated, {}
 
 if ENV_ID not in gym.registry:
     gym.register(id=ENV_ID, entry_point="edmsim.simulation.envs:EDMGapEnv")
