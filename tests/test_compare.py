@@ -19,20 +19,18 @@ from edmsim import SystemParams
 from edmsim.simulation.batch import simulate_batch
 from edmsim.studies.compare import (
     CONTENDERS,
-    PLANT_SCATTER,
     Entry,
     Ranking,
     Tuned,
-    _significance,
-    _verdict,
     control_costs,
     evaluate,
     paired_tests,
-    perturbed_plants,
     rank,
     reference_metrics,
     run_compare,
 )
+from edmsim.studies.compare.report import _significance, _verdict
+from edmsim.studies.plants import PLANT_SCATTER, perturbed_plants
 from edmsim.studies.tune import violations
 
 

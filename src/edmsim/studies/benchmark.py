@@ -29,7 +29,7 @@ it removes, and at what cost in short circuits, arcs and wear on the drive.
    (:func:`~edmsim.studies.pulse_analysis.confidence_interval`); each controller against the tuned
    PID, paired by unit: the mean difference with its 95 % Student-t interval, and the
    two-sided Wilcoxon signed-rank test, Holm-corrected over every controller and every
-   measure at once (:func:`~edmsim.studies.compare.signed_rank_holm`), so that the verdict,
+   measure at once (:func:`~edmsim.studies.statistics.signed_rank_holm`), so that the verdict,
    which names only the significant differences, holds with a family-wise error of
    :data:`ALPHA`. The signed-rank test, as in ``compare``: a run's shorts come in bursts
    and the measures' distributions are skewed, so the test uses the ranks, not normality.
@@ -63,9 +63,11 @@ from edmsim.reporting.markdown import markdown_table
 from edmsim.simulation.experiments import simulate
 from edmsim.simulation.result import SimulationResult
 from edmsim.studies.cluster import connect_scheduler
-from edmsim.studies.compare import DRIVE_SCATTER, Contender, Scatter, perturbed_plants, signed_rank_holm
+from edmsim.studies.compare import Contender
+from edmsim.studies.plants import DRIVE_SCATTER, Scatter, perturbed_plants
 from edmsim.studies.pulse_analysis import STATE_NAMES, confidence_interval
 from edmsim.studies.search import Bound, evolve, parameter_value
+from edmsim.studies.statistics import signed_rank_holm
 from edmsim.studies.tune import PENALTY
 
 __all__ = [
