@@ -353,14 +353,15 @@ def _generate(system: System) -> str:
             feed = "".join(f", {value(c, w)}" for w in (i.name for i in c.inputs) if w in c.feedthrough)
             L.append(f"    {', '.join(map(_identifier, c.outputs))}, = {alias[c.name]}.outputs({head(c)}{feed})")
     L.append(f"    return ({', '.join(map(_identifier, wires))},)")
-    # derivatives
-    L += ["", "", "@jit", "def rhs(t, x, mode, mem, p, dx):", unpack]
-    body = [f"    {alias[c.name]}.derivatives({head(c)}{inputs(c)}, {sl(c, 'x', 'dx')})" for c in comps if c.states]
-    L += body or ["    pass"]
-    # guards and transitions
-    L += ["", "", "@jit", "def guards(t, x, mode, mem, p, g):", unpack]
-    body = [f"    {alias[c.name]}.guards({head(c)}{inputs(c)}, {sl(c, 'guards', 'g')})" for c in comps if c.guards]
-    L += body or ["    pass"]
+    # derivatives, guards, and both at one point (the end of every step) on one evaluation of the wires
+    derivatives = [
+        f"    {alias[c.name]}.derivatives({head(c)}{inputs(c)}, {sl(c, 'x', 'dx')})" for c in comps if c.states
+    ]
+    guards = [f"    {alias[c.name]}.guards({head(c)}{inputs(c)}, {sl(c, 'guards', 'g')})" for c in comps if c.guards]
+    L += ["", "", "@jit", "def rhs(t, x, mode, mem, p, dx):", unpack, *derivatives]
+    L += ["", "", "@jit", "def guards(t, x, mode, mem, p, g):", unpack, *guards]
+    L += ["", "", "@jit", "def rhs_guards(t, x, mode, mem, p, dx, g):", unpack, *derivatives, *guards]
+    # transitions
     L += ["", "", "@jit", "def transition(k, t, x, mode, mem, p):", unpack]
     first = True
     for c in comps:

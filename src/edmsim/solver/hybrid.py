@@ -36,7 +36,7 @@ from edmsim.solver.status import (
 # <model>
 from edmsim.solver.model import (
     GUARD_KINK, N_GUARDS, N_MEMORY, N_MODES, N_QUADRATURES, N_SIGNALS, N_STATES, QUADRATURE, guards, initialise,
-    next_event_s, record, rhs, sample, transition,
+    next_event_s, record, rhs, rhs_guards, sample, transition,
 )
 # </model>
 
@@ -145,11 +145,13 @@ def fresh_solver(work, h):
         work[r, 0] = 0.0
 
 
-@jit
-def _dp_step(t, y, f0, h, mode, mem, p, k2, k3, k4, k5, k6, f1, tmp, y1, err):
-    """One Dormand-Prince 5(4) step from ``(t, y)`` with ``f0 = f(t, y)``; FSAL ``f1 = f(t+h, y1)``;
-    ``tmp`` is left at the sixth stage's point (for the stiffness estimate)."""
-    ns = y.shape[0]
+@inline
+def _dp_step(t, y, f0, h, mode, mem, p, k2, k3, k4, k5, k6, f1, tmp, y1, err, g1):
+    """One Dormand-Prince 5(4) step from ``(t, y)`` with ``f0 = f(t, y)``; FSAL ``f1 = f(t+h, y1)``
+    and the guards ``g1`` there (on one evaluation of the wires); ``tmp`` is left at the sixth
+    stage's point (for the stiffness estimate). Inlined into its one caller, :func:`_trial`: a call
+    passes each of its 15 arrays as seven arguments, every step."""
+    ns = N_STATES
     for j in range(ns):
         tmp[j] = y[j] + h * A21 * f0[j]
     rhs(t + C2 * h, tmp, mode, mem, p, k2)
@@ -167,7 +169,7 @@ def _dp_step(t, y, f0, h, mode, mem, p, k2, k3, k4, k5, k6, f1, tmp, y1, err):
     rhs(t + h, tmp, mode, mem, p, k6)
     for j in range(ns):
         y1[j] = y[j] + h * (B1 * f0[j] + B3 * k3[j] + B4 * k4[j] + B5 * k5[j] + B6 * k6[j])
-    rhs(t + h, y1, mode, mem, p, f1)
+    rhs_guards(t + h, y1, mode, mem, p, f1, g1)
     for j in range(ns):
         err[j] = h * (E1 * f0[j] + E3 * k3[j] + E4 * k4[j] + E5 * k5[j] + E6 * k6[j] + E7 * f1[j])
 
@@ -225,7 +227,7 @@ def _jacobian(t, y, f0, mode, mem, p, atol, rtol, jac, ft, ys, fx):
     """Forward-difference Jacobian ``jac = df/dy`` and ``ft = df/dt`` at ``(t, y)`` in the
     current modes (increments sqrt(eps) relative to the state or its tolerance scale); the
     columns of quadratures, which no derivative reads, are zero without an evaluation."""
-    ns = y.shape[0]
+    ns = N_STATES
     for j in range(ns):
         ys[j] = y[j]
     for j in range(ns):
@@ -250,7 +252,7 @@ def _rodas_step(t, y, f0, h, mode, mem, p, jac, lu, ft, k, ys, fx, y1, f1, err, 
     """One Rodas4 step from ``(t, y)`` with the Jacobian ``jac`` and ``ft`` there: ``y1``,
     ``f1 = f(t+h, y1)``, the dense output and an error estimate that bounds both (the last
     stage, and the dense output's defect); False if ``I / (h gamma) - J`` is singular."""
-    ns = y.shape[0]
+    ns = N_STATES
     fac = 1.0 / (h * R_GAMMA)
     for i in range(ns):
         for j in range(ns):
@@ -311,23 +313,27 @@ def _rodas_step(t, y, f0, h, mode, mem, p, jac, lu, ft, k, ys, fx, y1, f1, err, 
 
 
 @jit
-def _trial(stiff, t, h, mode, mem, p, work):
+def _trial(stiff, t, h, mode, mem, p, work, g1):
     """One step of size ``h`` from the state in ``work`` by the method in use (Rodas4 with
     the Jacobian in ``work`` if ``stiff``, else Dormand-Prince): the new state, its
-    derivative, the error estimate and the dense output in their rows; returns the number of
-    right-hand-side evaluations, 0 if the step could not be taken."""
+    derivative, the error estimate and the dense output in their rows, the guards at its end
+    in ``g1``; returns the number of right-hand-side evaluations, 0 if the step could not be
+    taken (``g1`` untouched then)."""
     y, f0, y1, f1, err, q2, q3, q4 = (
         work[0], work[1], work[9], work[7], work[10], work[Q2_ROW], work[Q3_ROW], work[Q4_ROW]
     )
     if stiff:
-        for j in range(y.shape[0]):
+        for j in range(N_STATES):
             q4[j] = 0.0  # Rodas4's continuous extension is cubic
         ok = _rodas_step(t, y, f0, h, mode, mem, p, work[J_ROW:LU_ROW], work[LU_ROW:N_WORK], work[FT_ROW],
                          work[K_ROW:CTRL_ROW], work[8], work[FX_ROW], y1, f1, err, q2, q3, q4)
-        return 7 if ok else 0
-    _dp_step(t, y, f0, h, mode, mem, p, work[2], work[3], work[4], work[5], work[6], f1, work[8], y1, err)
+        if not ok:
+            return 0
+        guards(t + h, y1, mode, mem, p, g1)
+        return 7
+    _dp_step(t, y, f0, h, mode, mem, p, work[2], work[3], work[4], work[5], work[6], f1, work[8], y1, err, g1)
     k3, k4, k5, k6 = work[3], work[4], work[5], work[6]
-    for j in range(y.shape[0]):  # the order-4 continuous extension through both ends
+    for j in range(N_STATES):  # the order-4 continuous extension through both ends
         dy = y1[j] - y[j]
         q2[j] = dy - h * f0[j]
         q3[j] = h * (f0[j] + f1[j]) - 2.0 * dy
@@ -339,7 +345,7 @@ def _trial(stiff, t, h, mode, mem, p, work):
 def _dense(y0, y1, q2, q3, q4, s, out):
     """The step's dense output at fraction ``s`` in [0, 1] (quartic for Dormand-Prince,
     cubic for Rodas4, whose ``q4`` is zero)."""
-    for j in range(y0.shape[0]):
+    for j in range(N_STATES):
         out[j] = y0[j] + s * (y1[j] - y0[j] + (s - 1.0) * (q2[j] + s * (q3[j] + (s - 1.0) * q4[j])))
 
 
@@ -439,6 +445,16 @@ def _scan(t, h, work, mode, mem, p, g):
 
 
 @jit
+def _trial_guards(stiff, t, h, mode, mem, p, work, g1, stats):
+    """:func:`_trial`, counted in ``stats``, and the guards at the step's end in ``g1`` (at the
+    state in ``work[9]`` as it stands if the step could not be taken)."""
+    n_rhs = _trial(stiff, t, h, mode, mem, p, work, g1)
+    if n_rhs == 0:
+        guards(t + h, work[9], mode, mem, p, g1)
+    stats[ST_RHS] += n_rhs
+
+
+@jit
 def _refine(k, stiff, t, h, eta, mode, mem, p, work, g, stats):
     """The instant where guard ``k`` crosses zero, refined on true steps (the dense output
     located it at ``t + eta``): regula falsi (Illinois) on the guard at the end of a true
@@ -451,8 +467,7 @@ def _refine(k, stiff, t, h, eta, mode, mem, p, work, g, stats):
     g_end = g[1]
     lo, g_lo = 0.0, g[2][k]
     hi, g_hi = h, g[0][k]
-    stats[ST_RHS] += _trial(stiff, t, eta, mode, mem, p, work)
-    guards(t + eta, work[9], mode, mem, p, g_end)
+    _trial_guards(stiff, t, eta, mode, mem, p, work, g_end, stats)
     kink = GUARD_KINK[k] == 1
     if g_end[k] < 0.0:
         if kink:
@@ -469,9 +484,8 @@ def _refine(k, stiff, t, h, eta, mode, mem, p, work, g, stats):
         eta = hi - g_hi * (hi - lo) / (g_hi - g_lo)
         if not lo < eta < hi:
             eta = 0.5 * (lo + hi)
-        stats[ST_RHS] += _trial(stiff, t, eta, mode, mem, p, work)
+        _trial_guards(stiff, t, eta, mode, mem, p, work, g_end, stats)
         last = eta
-        guards(t + eta, work[9], mode, mem, p, g_end)
         if g_end[k] < 0.0:
             if kink:
                 return eta
@@ -486,7 +500,7 @@ def _refine(k, stiff, t, h, eta, mode, mem, p, work, g, stats):
             side = 1
     best = lo if g_lo == 0.0 and lo > 0.0 else hi  # a true step that ends exactly on the surface is the instant
     if last != best:
-        stats[ST_RHS] += _trial(stiff, t, best, mode, mem, p, work)
+        stats[ST_RHS] += _trial(stiff, t, best, mode, mem, p, work, g_end)
     return best
 
 
@@ -594,7 +608,7 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
             _jacobian(t, y, f0, mode, mem, p, atol, rtol, work[J_ROW:LU_ROW], work[FT_ROW], tmp, work[FX_ROW])
             stats[ST_RHS] += ns - N_QUADRATURES + 1
             have_jacobian = True
-        n_rhs = _trial(stiff, t, h, mode, mem, p, work)
+        n_rhs = _trial(stiff, t, h, mode, mem, p, work, g_end)
         stats[ST_RHS] += n_rhs
         sq = 0.0  # mean square of the scaled error estimate (RMS norm squared)
         for j in range(ns):
@@ -606,10 +620,11 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
             h *= 0.1
             continue
         # step-size controller h_new = h * 0.9 * err^(-1/(q+1)), err = sqrt(sq), q = 4 (Dormand-Prince), 3 (Rodas4)
+        # (where a clamp decides the factor, with a margin far above pow's rounding, pow is not called)
         if stiff:
-            factor = 6.0 if sq == 0.0 else min(6.0, max(0.2, 0.9 * sq**-0.125))
+            factor = 6.0 if sq <= 2.2e-7 else (0.2 if sq >= 2e5 else min(6.0, max(0.2, 0.9 * sq**-0.125)))
         else:
-            factor = 5.0 if sq == 0.0 else min(5.0, max(0.2, 0.9 * sq**-0.1))
+            factor = 5.0 if sq <= 3e-8 else (0.2 if sq >= 4e6 else min(5.0, max(0.2, 0.9 * sq**-0.1)))
         if sq > 1.0:
             stats[ST_REJECTED] += 1
             h *= factor
@@ -629,8 +644,8 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
                 work[CTRL_ROW + C_CALM, 0] += 1.0
                 if work[CTRL_ROW + C_CALM, 0] >= CALM_STEPS:
                     work[CTRL_ROW + C_COUNT, 0] = 0.0
-        # events inside the step: the earliest guard crossing on the dense output wins
-        guards(t + h, y1, mode, mem, p, g_end)
+        # events inside the step (the guards at its end are in g_end): the earliest guard crossing on the dense
+        # output wins
         k_ev, s_ev = _scan(t, h, work, mode, mem, p, g) if N_GUARDS > 0 else (-1, 2.0)
         if k_ev >= 0:
             hit = False

@@ -45,6 +45,11 @@ def guards(t: float, x: Any, mode: Any, mem: Any, p: Any, g: Any) -> None:
     _interface()
 
 
+def rhs_guards(t: float, x: Any, mode: Any, mem: Any, p: Any, dx: Any, g: Any) -> None:
+    """:func:`rhs` and :func:`guards` at one point, on one evaluation of the wires (the end of every step)."""
+    _interface()
+
+
 def transition(k: int, t: float, x: Any, mode: Any, mem: Any, p: Any) -> None:
     """The mode change (and state resets) of guard ``k``."""
     _interface()
