@@ -1,14 +1,11 @@
-"""The servo drive, the plant: amplifier (the drive dead band of Fig. 5 on its input, then
-the supply rail), DC motor (eqs. 1-2), shaft friction (eq. 3: viscous, Coulomb, stiction,
-Stribeck), gear with elastic backlash (Fig. 6b), lead screw and ram (optionally with its
-weight and a Coulomb guideway friction), and the workpiece as an end stop: the input
-``stop_position_m`` is the electrode position ``z`` at which the (worn) electrode tip touches
-the workpiece, the surface ``w`` less the electrode's worn length (the EDM process provides it).
-
-Amplifier order: a real amplifier's rail limits the voltage at its *terminals*, so the dead
-band acts on the input and the rail comes last, ``v = sat(dz(u))``: the motor can get the
-whole supply. The controllers therefore limit their command at the input range
-:func:`input_range_v` (rail plus dead band), the largest input that still changes ``v``.
+"""The servo drive, the plant's mechanical body: DC motor (eqs. 1-2) driven by the terminal
+voltage ``motor_voltage_v`` of the :mod:`amplifier <edmsim.components.amplifier>`, shaft
+friction (eq. 3: viscous, Coulomb, stiction, Stribeck), gear with backlash (Fig. 6b, its
+contact law chosen by ``backlash.kind``), lead screw and ram (optionally with its weight and
+a Coulomb guideway friction), and the workpiece as an end stop: the input
+``stop_position_m`` is the electrode position ``z`` at which the (worn) electrode tip
+touches the workpiece, the surface ``w`` less the electrode's worn length (the EDM process
+provides it).
 
 Vertical axis (optional, ``drivetrain.gravity_acceleration_m_s2 > 0``): the ram's weight
 ``m g`` pulls the electrode towards the workpiece, a torque ``m g p / 2 pi`` at the screw
@@ -18,27 +15,29 @@ ram, ``F p / 2 pi`` at the screw, with a true stuck state while the screw-side t
 below it; on a rigid drive it adds ``F p / (2 pi n)`` to the motor's dry friction.
 
 Motor, gear, screw and ram are one mechanical body whenever the gear is rigid or the shaft
-sticks, so their dynamics are one component; the static laws it uses (dead zone,
-saturation, friction curve) are the functions of :mod:`edmsim.components.nonlinearities`.
+sticks, so their dynamics are one component; the static laws it uses (the friction curve)
+are the functions of :mod:`edmsim.components.nonlinearities`.
 The shaft friction law is chosen by ``friction.kind`` (:mod:`edmsim.components.friction`):
 the Karnopp law's stick-slip modes are this component's (they reset and hold the body's
 speed), packed from the law's ``body_friction``; a law with a state of its own (LuGre) is a
 component beside this one, whose torque arrives on the input ``friction_torque_nm`` and
-joins ``T_f`` in every mode that moves the shaft.
+joins ``T_f`` in every mode that moves the shaft. The gear contact law is chosen by
+``backlash.kind`` (:mod:`edmsim.components.gear`), packed from the law's ``body_contact``:
+``"elastic"`` (the Kelvin-Voigt contact below) or ``"ideal"`` (rigid contact: an impact at a
+flank resets both speeds to their common one, and in contact the bodies move as one, as the
+rigid gear does, until the constraint torque would pull; :mod:`edmsim.components.gear.ideal`).
 
 Every jump of the dynamics is a mode change: the slip direction or the stuck state, the
-backlash gap or a contact side, the electrode free or on the workpiece; so is every kink of
-the amplifier (the command entering or leaving the dead band or the rail), so that no step
-straddles one (a kink there cost the pulse-level runs a third of their steps in rejections),
-and the contact's pushing-only clip: a flank still overlapped whose Kelvin-Voigt force
-``k (phi - b) + c dphi/dt`` would pull is *unloaded* (no torque) until that force pushes
-again. Inside a mode the right-hand side is smooth, so that the Rodas4 Jacobian's
-difference quotients never straddle the clip (they did while a separating gear held a
-nearly zero force, and Rodas4 then needed sub-microsecond steps).
+backlash gap or a contact side, the electrode free or on the workpiece (the amplifier's
+kinks are the amplifier's modes), and the contact's pushing-only clip: a flank still
+overlapped whose Kelvin-Voigt force ``k (phi - b) + c dphi/dt`` would pull is *unloaded*
+(no torque) until that force pushes again. Inside a mode the right-hand side is smooth, so
+that the Rodas4 Jacobian's difference quotients never straddle the clip (they did while a
+separating gear held a nearly zero force, and Rodas4 then needed sub-microsecond steps).
 Electrode position
 ``z = z0 - (p / 2 pi) theta_screw``: positive rotation feeds towards the workpiece.
 
-With the drive voltage ``v`` (the command saturated, then through the dead band), the
+With the terminal voltage ``v`` (the amplifier's output), the
 sliding friction ``T_f = sgn(omega_m) (T_C + (T_S - T_C) exp(-(omega_m / omega_s)^2))`` and
 the screw-side load inertia ``J_L = J_s + m (p / 2 pi)^2``:
 
@@ -66,7 +65,8 @@ import numpy as np
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, State, slots
 from edmsim.components.friction import FRICTION_LAWS
-from edmsim.components.nonlinearities import dead_zone, kinetic_friction_nm, saturation
+from edmsim.components.gear import GEAR_LAWS
+from edmsim.components.nonlinearities import kinetic_friction_nm
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
@@ -75,14 +75,14 @@ PARAMS = (
     "armature_resistance_ohm", "armature_inductance_h", "torque_constant_nm_per_a", "back_emf_constant_v_s_per_rad",
     "rotor_inertia_kg_m2", "viscous_friction_nm_s_per_rad",
     "coulomb_torque_nm", "breakaway_torque_nm", "stribeck_on", "stribeck_velocity_rad_s",
-    "dead_zone_on", "dead_zone_half_width_v", "saturation_on", "voltage_limit_v",
     "backlash_on", "backlash_half_width_rad", "contact_stiffness_nm_per_rad", "contact_damping_nm_s_per_rad",
+    "rigid_contact",
     "gear_ratio", "screw_inertia_kg_m2", "screw_viscous_friction_nm_s_per_rad", "screw_radius_m", "ram_mass_kg",
     "gravity_torque_nm", "guideway_torque_nm", "initial_electrode_position_m",
 )
 (
-    RA, LA, KT, KE, JM, BM, TC, TS, STRIBECK_ON, WS_STRIBECK, DZ_ON, DZ, SAT_ON, VLIM,
-    BL_ON, BL_B, BL_K, BL_C, N, JS, BS, R, MASS, TG, TGW, Z0,
+    RA, LA, KT, KE, JM, BM, TC, TS, STRIBECK_ON, WS_STRIBECK,
+    BL_ON, BL_B, BL_K, BL_C, RIGID_CONTACT, N, JS, BS, R, MASS, TG, TGW, Z0,
 ) = slots(PARAMS, *PARAMS)
 
 STATES = (
@@ -104,13 +104,11 @@ MODES = (
     Mode("backlash", ("rigid", "gap", "contact +", "contact -", "unloaded +", "unloaded -")),
     Mode("stop", ("no workpiece", "gap open", "on the workpiece")),
     Mode("guideway", ("free", "sliding +", "sliding -", "stuck")),
-    Mode("amplifier", ("linear", "dead band", "linear +", "linear -", "rail +", "rail -")),
 )
-M_FRICTION, M_BACKLASH, M_STOP, M_GUIDE, M_AMP = slots(MODES, "friction", "backlash", "stop", "guideway", "amplifier")
+M_FRICTION, M_BACKLASH, M_STOP, M_GUIDE = slots(MODES, "friction", "backlash", "stop", "guideway")
 FR_FREE, FR_POS, FR_NEG, FR_STUCK = 0, 1, 2, 3
 BL_RIGID, BL_GAP, BL_POS, BL_NEG, BL_UNLOADED_POS, BL_UNLOADED_NEG = 0, 1, 2, 3, 4, 5
 ST_NONE, ST_FREE, ST_BLOCKED = 0, 1, 2
-AMP_LINEAR, AMP_DEAD, AMP_POS, AMP_NEG, AMP_RAIL_POS, AMP_RAIL_NEG = 0, 1, 2, 3, 4, 5
 
 GUARDS = (
     Guard("friction", "slip speed (sliding) or breakaway margin (stuck)"),
@@ -120,17 +118,13 @@ GUARDS = (
           same_surface=True, kink=True),
     Guard("stop", "gap (free) or pushing force (on the workpiece)"),
     Guard("guideway", "screw slip speed (sliding) or guideway breakaway margin (stuck)"),
-    Guard("amplifier", "distance of the command to the edges of its amplifier region (dead band, rail)",
-          same_surface=True, kink=True),
 )
 N_GUARDS = len(GUARDS)
-G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_CONTACT, G_STOP, G_GUIDE, G_AMP = slots(
-    GUARDS, "friction", "backlash_pos", "backlash_neg", "contact_force", "stop", "guideway", "amplifier"
+G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_CONTACT, G_STOP, G_GUIDE = slots(
+    GUARDS, "friction", "backlash_pos", "backlash_neg", "contact_force", "stop", "guideway"
 )
 
 SIGNALS = (
-    Signal("voltage_cmd_v", "controller voltage command"),
-    Signal("motor_voltage_v", "voltage at the motor terminals"),
     Signal("current_a", "armature current"),
     Signal("motor_speed_rad_s", "motor speed"),
     Signal("motor_angle_rad", "motor angle"),
@@ -150,12 +144,11 @@ SIGNALS = (
     Signal("backlash_mode", "0 rigid, 1 gap, 2 contact +, 3 contact -, 4 unloaded +, 5 unloaded -"),
     Signal("stop_mode", "0 no workpiece, 1 gap open, 2 on the workpiece"),
     Signal("guideway_mode", "0 free, 1 sliding +, 2 sliding -, 3 stuck"),
-    Signal("amplifier_mode", "0 linear, 1 dead band, 2 linear +, 3 linear -, 4 rail +, 5 rail -"),
     Signal("short_circuit_time_s", "time on the workpiece so far, between the located contact and release instants"),
 )
 (
-    S_UCMD, S_UMOT, S_I, S_WM, S_THM, S_WS, S_Z, S_VZ, S_EIN, S_ECU, S_EFR, S_ECT, S_EIMP, S_EKIN, S_EMAG, S_EEL,
-    S_EPOT, S_FMODE, S_BMODE, S_SMODE, S_GMODE, S_AMODE, S_SHORT,
+    S_I, S_WM, S_THM, S_WS, S_Z, S_VZ, S_EIN, S_ECU, S_EFR, S_ECT, S_EIMP, S_EKIN, S_EMAG, S_EEL,
+    S_EPOT, S_FMODE, S_BMODE, S_SMODE, S_GMODE, S_SHORT,
 ) = slots(SIGNALS, *(s.name for s in SIGNALS))
 
 MEMORY = ("blocked_since_s", "blocked_time_s")
@@ -163,18 +156,10 @@ MEMORY = ("blocked_since_s", "blocked_time_s")
 C_SINCE, C_BLOCKED = slots(MEMORY, *MEMORY)
 
 
-def input_range_v(params: SystemParams) -> float:
-    """The amplifier's input range, at which the controllers limit their command: the rail
-    plus the dead band (the largest input that still changes the terminal voltage)."""
-    dz = params.dead_zone
-    return params.saturation.voltage_limit_v + (dz.half_width_v if dz.enabled else 0.0)
-
-
 def pack(params: SystemParams) -> dict[str, float]:
-    """Parameter slots (switched-off blocks packed as off; the stick-slip friction from the law's
-    ``body_friction``)."""
-    m, fr, dz, sat = params.motor, params.friction, params.dead_zone, params.saturation
-    bl, dt = params.backlash, params.drivetrain
+    """Parameter slots (switched-off blocks packed as off; the stick-slip friction from the
+    friction law's ``body_friction``, the gear slots from the gear law's ``body_contact``)."""
+    m, fr, bl, dt = params.motor, params.friction, params.backlash, params.drivetrain
     return {
         "armature_resistance_ohm": m.armature_resistance_ohm,
         "armature_inductance_h": m.armature_inductance_h,
@@ -184,14 +169,9 @@ def pack(params: SystemParams) -> dict[str, float]:
         "viscous_friction_nm_s_per_rad": m.viscous_friction_nm_s_per_rad,
         **dict(zip(("coulomb_torque_nm", "breakaway_torque_nm", "stribeck_on", "stribeck_velocity_rad_s"),
                    FRICTION_LAWS[fr.kind].body_friction(fr), strict=True)),
-        "dead_zone_on": float(dz.enabled),
-        "dead_zone_half_width_v": dz.half_width_v,
-        "saturation_on": float(sat.enabled),
-        "voltage_limit_v": sat.voltage_limit_v,
-        "backlash_on": float(bl.enabled),
-        "backlash_half_width_rad": bl.half_width_rad,
-        "contact_stiffness_nm_per_rad": bl.contact_stiffness_nm_per_rad,
-        "contact_damping_nm_s_per_rad": bl.contact_damping_nm_s_per_rad,
+        **dict(zip(("backlash_on", "backlash_half_width_rad", "contact_stiffness_nm_per_rad",
+                    "contact_damping_nm_s_per_rad", "rigid_contact"),
+                   GEAR_LAWS[bl.kind].body_contact(bl), strict=True)),
         "gear_ratio": dt.gear_ratio,
         "screw_inertia_kg_m2": dt.screw_inertia_kg_m2,
         "screw_viscous_friction_nm_s_per_rad": dt.screw_viscous_friction_nm_s_per_rad,
@@ -213,7 +193,7 @@ COMPONENT = Component(
     modes=MODES,
     guards=GUARDS,
     memory=MEMORY,
-    inputs=(Input("voltage_cmd_v"), Input("stop_position_m", default=-math.inf),
+    inputs=(Input("motor_voltage_v"), Input("stop_position_m", default=-math.inf),
             Input("friction_torque_nm", default=0.0)),
     outputs=("electrode_position_m", "electrode_velocity_m_s", "on_workpiece", "motor_speed_rad_s",
              "backlash_deflection_rad"),
@@ -229,92 +209,10 @@ def electrode_position(x, p):
 
 
 @jit
-def motor_voltage(u_cmd, p):
-    """Amplifier: the drive dead band (Fig. 5) on the input, then the supply rail at the
-    terminals, ``v = sat(dz(u))``."""
-    v = dead_zone(u_cmd, p[DZ]) if p[DZ_ON] > 0.5 else u_cmd
-    return saturation(v, p[VLIM]) if p[SAT_ON] > 0.5 else v
-
-
-@jit
-def amplifier_bounds(region, p):
-    """The command interval ``(low, high)`` of an amplifier region of :func:`motor_voltage`:
-    the dead band ``|u| <= dz``, the linear flanks up to the rail at ``dz + V_lim``, the rails
-    beyond (a block that is off has no edge there: infinite bounds)."""
-    dz = p[DZ] if p[DZ_ON] > 0.5 else 0.0
-    top = dz + p[VLIM] if p[SAT_ON] > 0.5 else math.inf
-    if region == AMP_DEAD:
-        return -dz, dz
-    if region == AMP_POS:
-        return dz, top
-    if region == AMP_NEG:
-        return -top, -dz
-    if region == AMP_RAIL_POS:
-        return top, math.inf
-    if region == AMP_RAIL_NEG:
-        return -math.inf, -top
-    return -top, top
-
-
-@jit
-def amplifier_region(u_cmd, p):
-    """The region of :func:`motor_voltage` that holds the command ``u_cmd`` (a command on an
-    edge belongs to the inner region)."""
-    dz = p[DZ] if p[DZ_ON] > 0.5 else 0.0
-    top = dz + p[VLIM] if p[SAT_ON] > 0.5 else math.inf
-    if u_cmd > top:
-        return AMP_RAIL_POS
-    if u_cmd < -top:
-        return AMP_RAIL_NEG
-    if p[DZ_ON] < 0.5:
-        return AMP_LINEAR
-    if u_cmd > dz:
-        return AMP_POS
-    if u_cmd < -dz:
-        return AMP_NEG
-    return AMP_DEAD
-
-
-@jit
-def amplifier_across(region, u_cmd, p):
-    """The region the command ``u_cmd`` has left ``region`` for: the one that holds it, or, if
-    it sits a rounding error short of the edge it is crossing (at a located instant), the one
-    beyond the edge of ``region`` nearer to it."""
-    holding = amplifier_region(u_cmd, p)
-    if holding != region:
-        return holding
-    low, high = amplifier_bounds(region, p)
-    up = high - u_cmd < u_cmd - low
-    flank = p[DZ_ON] > 0.5
-    if region == AMP_RAIL_NEG:
-        return AMP_NEG if flank else AMP_LINEAR
-    if region == AMP_RAIL_POS:
-        return AMP_POS if flank else AMP_LINEAR
-    if region == AMP_POS:
-        return AMP_RAIL_POS if up else AMP_DEAD
-    if region == AMP_NEG:
-        return AMP_DEAD if up else AMP_RAIL_NEG
-    if region == AMP_DEAD:
-        return AMP_POS if up else AMP_NEG
-    return AMP_RAIL_POS if up else AMP_RAIL_NEG
-
-
-@jit
-def amplifier_voltage(u_cmd, m, p):
-    """:func:`motor_voltage` with the region of the amplifier mode held, so that its kinks
-    (the dead band's and the rail's edges) are mode changes and no step straddles one."""
-    region = m[M_AMP]
-    if region == AMP_DEAD:
-        return 0.0
-    if region == AMP_POS:
-        return u_cmd - p[DZ]
-    if region == AMP_NEG:
-        return u_cmd + p[DZ]
-    if region == AMP_RAIL_POS:
-        return p[VLIM]
-    if region == AMP_RAIL_NEG:
-        return -p[VLIM]
-    return u_cmd
+def one_body(m, p):
+    """True while motor, gear, screw and ram move as one body: a rigid gear, or a flank of the
+    ideal (rigid-contact) gear law in contact."""
+    return m[M_BACKLASH] == BL_RIGID or (p[RIGID_CONTACT] > 0.5 and m[M_BACKLASH] in (BL_POS, BL_NEG))
 
 
 @jit
@@ -355,8 +253,8 @@ def load_inertia(p):
 @jit
 def applied_motor_torque(x, m, p):
     """Torque on the motor shaft other than its own friction (at rest): ``Kt i - T_c / n``;
-    on a rigid drive ``Kt i + T_g / n``, the ram's weight included."""
-    if m[M_BACKLASH] == BL_RIGID:
+    on one body (:func:`one_body`) ``Kt i + T_g / n``, the ram's weight included."""
+    if one_body(m, p):
         return p[KT] * x[I] + p[TG] / p[N]
     return p[KT] * x[I] - contact_torque(x, m, p)[0] / p[N]
 
@@ -370,17 +268,53 @@ def applied_screw_torque(x, m, p):
 @jit
 def motor_breakaway(m, p):
     """Dry friction the motor shaft holds at rest: its breakaway torque, plus the guideway's
-    ``F p / (2 pi n)`` on a rigid drive (one body)."""
-    return p[TS] + p[TGW] / p[N] if m[M_BACKLASH] == BL_RIGID else p[TS]
+    ``F p / (2 pi n)`` on one body (:func:`one_body`)."""
+    return p[TS] + p[TGW] / p[N] if one_body(m, p) else p[TS]
 
 
 @jit
 def kinetic_energy(x, m, p):
-    """Kinetic energy of motor, screw and ram (one rigid body without backlash)."""
-    if m[M_BACKLASH] == BL_RIGID:
+    """Kinetic energy of motor, screw and ram (one body without backlash or in rigid contact)."""
+    if one_body(m, p):
         jeq = p[JM] + load_inertia(p) / (p[N] * p[N])
         return 0.5 * jeq * x[WM] ** 2
     return 0.5 * p[JM] * x[WM] ** 2 + 0.5 * load_inertia(p) * x[WS] ** 2
+
+
+@jit
+def shaft_friction(x, m, p, t_law):
+    """The motor shaft's friction torque other than viscous: the sliding friction of eq. (3)
+    with the slip direction of the mode, plus a law's own torque ``t_law`` (LuGre; 0 for
+    Karnopp), plus on one body the guideway's ``F p / (2 pi n)``."""
+    fm = m[M_FRICTION]
+    tf = t_law
+    if fm in (FR_POS, FR_NEG):
+        s = 1.0 if fm == FR_POS else -1.0
+        tf += kinetic_friction_nm(x[WM], s, p[TC], p[TS], p[STRIBECK_ON] > 0.5, p[WS_STRIBECK])
+        if one_body(m, p):
+            tf += s * p[TGW] / p[N]  # the guideway, through the rigid screw and gear
+    return tf
+
+
+@jit
+def one_body_acceleration(x, m, p, tf):
+    """(2) of one body, motor + load reflected through the gear: ``domega_m/dt`` (0 while the
+    shaft sticks or the electrode rests on the workpiece)."""
+    if m[M_FRICTION] == FR_STUCK or m[M_STOP] == ST_BLOCKED:
+        return 0.0
+    n = p[N]
+    jeq = p[JM] + load_inertia(p) / (n * n)
+    return (p[KT] * x[I] - (p[BM] + p[BS] / (n * n)) * x[WM] - tf + p[TG] / n) / jeq
+
+
+@jit
+def constraint_torque(x, m, p, t_law):
+    """The torque a rigid contact transmits to the screw while the bodies move as one, from
+    the screw's equation (3): ``T_c = J_L domega_s/dt + B_s omega_s - T_g`` with ``omega_s =
+    omega_m / n`` (the guideway is refused with the ideal law)."""
+    n = p[N]
+    dwm = one_body_acceleration(x, m, p, shaft_friction(x, m, p, t_law))
+    return load_inertia(p) * dwm / n + p[BS] * x[WM] / n - p[TG]
 
 
 @jit
@@ -392,35 +326,25 @@ def outputs(t, x, m, c, p):
 
 
 @inline
-def derivatives(t, x, m, c, p, u_cmd, w, t_law, dx):
+def derivatives(t, x, m, c, p, v, w, t_law, dx):
     """Eqs. (1)-(3) and the drivetrain in the current mode, with the energy accounts; ``t_law``
     is the friction law's own torque on the motor shaft (the input ``friction_torque_nm``)."""
-    v = amplifier_voltage(u_cmd, m, p)
     i = x[I]
     wm = x[WM]
     n = p[N]
     fm = m[M_FRICTION]
     # (1) armature circuit
     dx[I] = (v - p[RA] * i - p[KE] * wm) / p[LA]
-    # (3) sliding friction with the slip direction of the mode, plus a law's own torque (LuGre; 0 for Karnopp)
-    tf = t_law
-    if fm in (FR_POS, FR_NEG):
-        s = 1.0 if fm == FR_POS else -1.0
-        tf += kinetic_friction_nm(wm, s, p[TC], p[TS], p[STRIBECK_ON] > 0.5, p[WS_STRIBECK])
-        if m[M_BACKLASH] == BL_RIGID:
-            tf += s * p[TGW] / n  # the guideway, through the rigid screw and gear
+    # (3) sliding friction with the slip direction of the mode, plus a law's own torque
+    tf = shaft_friction(x, m, p, t_law)
     blocked = m[M_STOP] == ST_BLOCKED
     jl = load_inertia(p)
     pct = 0.0
     tf_screw = 0.0
-    if m[M_BACKLASH] == BL_RIGID:
-        # (2) one rigid body: motor + load reflected through the gear
+    if one_body(m, p):
+        # (2) one body: motor + load reflected through the gear (rigid gear or rigid contact)
         ws = wm / n
-        if fm == FR_STUCK or blocked:
-            dwm = 0.0
-        else:
-            jeq = p[JM] + jl / (n * n)
-            dwm = (p[KT] * i - (p[BM] + p[BS] / (n * n)) * wm - tf + p[TG] / n) / jeq
+        dwm = one_body_acceleration(x, m, p, tf)
         dx[WM] = dwm
         dx[THM] = wm
         dx[WS] = dwm / n
@@ -446,15 +370,12 @@ def derivatives(t, x, m, c, p, u_cmd, w, t_law, dx):
 
 
 @inline
-def guards(t, x, m, c, p, u_cmd, w, t_law, g):
-    """Slip speed or breakaway margin, backlash flanks, gap or pushing force, amplifier edges."""
+def guards(t, x, m, c, p, v, w, t_law, g):
+    """Slip speed or breakaway margin, backlash flanks, gap or pushing force."""
     for k in range(N_GUARDS):
         g[k] = 1.0
-    low, high = amplifier_bounds(m[M_AMP], p)
-    if not (math.isinf(low) and math.isinf(high)):
-        g[G_AMP] = min(u_cmd - low, high - u_cmd)
     fm = m[M_FRICTION]
-    rigid = m[M_BACKLASH] == BL_RIGID
+    rigid = one_body(m, p)
     blocked = m[M_STOP] == ST_BLOCKED
     if fm == FR_POS:
         g[G_FRICTION] = x[WM]
@@ -469,6 +390,9 @@ def guards(t, x, m, c, p, u_cmd, w, t_law, g):
         g[G_GUIDE] = -x[WS]
     elif gm == FR_STUCK and not blocked:
         g[G_GUIDE] = p[TGW] - abs(applied_screw_torque(x, m, p))
+    if rigid and m[M_BACKLASH] != BL_RIGID and not blocked:  # rigid contact: the force that pushes the flank
+        push = -p[TG] if fm == FR_STUCK else constraint_torque(x, m, p, t_law)
+        g[G_CONTACT] = push if m[M_BACKLASH] == BL_POS else -push
     if not rigid:
         phi = x[THM] / p[N] - x[THS]
         bm = m[M_BACKLASH]
@@ -494,7 +418,7 @@ def guards(t, x, m, c, p, u_cmd, w, t_law, g):
 def _stop_shaft(x, m, p, motor, screw):
     """Set speeds to zero; the kinetic energy removed goes to the reset-loss account."""
     before = kinetic_energy(x, m, p)
-    if m[M_BACKLASH] == BL_RIGID:
+    if one_body(m, p):
         x[WM] = 0.0
         x[WS] = 0.0
     else:
@@ -515,7 +439,46 @@ def _touch(x, p, w):
 
 
 @jit
-def transition(k, t, x, m, c, p, u_cmd, w, t_law):
+def _impact(t, x, m, c, p, flank):
+    """A flank of the rigid contact closes: a perfectly inelastic impact that conserves the
+    angular momentum reflected to the motor, ``J_m omega_m + (J_L / n) omega_s``, and leaves
+    both bodies at the common speed ``omega_m = n omega_s`` (:mod:`edmsim.components.gear.ideal`);
+    the kinetic energy lost goes to the reset-loss account. On the workpiece the positive
+    flank pushes the screw into it, so the motor stops dead; the negative one pulls the
+    electrode off it. A sliding shaft takes the sign of its new speed (stuck if it is zero)."""
+    before = kinetic_energy(x, m, p)
+    n, jl = p[N], load_inertia(p)
+    common = (p[JM] * x[WM] + jl / n * x[WS]) / (p[JM] + jl / (n * n))
+    if m[M_STOP] == ST_BLOCKED:
+        if flank == BL_POS:
+            common = 0.0
+        else:
+            m[M_STOP] = ST_FREE
+            c[C_BLOCKED] += t - c[C_SINCE]
+    x[WM] = common
+    x[WS] = common / n
+    m[M_BACKLASH] = flank
+    x[EIMP] += before - kinetic_energy(x, m, p)
+    if m[M_FRICTION] != FR_FREE:
+        m[M_FRICTION] = FR_STUCK if common == 0.0 else (FR_POS if common > 0.0 else FR_NEG)
+
+
+@jit
+def _release(x, m, p):
+    """The rigid contact's flank stops pushing: the bodies part into the gap, the screw put
+    exactly inside it (the located instant is off by rounding, and a flank guard of -1e-19
+    would close the flank again); with no play the other flank takes over."""
+    if p[BL_B] == 0.0:
+        m[M_BACKLASH] = BL_NEG if m[M_BACKLASH] == BL_POS else BL_POS
+        return
+    up = m[M_BACKLASH] == BL_NEG  # leaving the negative flank: phi must rise above -b
+    m[M_BACKLASH] = BL_GAP
+    while (p[BL_B] - (x[THM] / p[N] - x[THS]) < 0.0) if not up else (x[THM] / p[N] - x[THS] + p[BL_B] < 0.0):
+        x[THS] = np.nextafter(x[THS], np.inf if not up else -np.inf)
+
+
+@jit
+def transition(k, t, x, m, c, p, v, w, t_law):
     """The mode change of guard ``k`` at a located crossing, with its state resets."""
     if k == G_FRICTION:
         fm = m[M_FRICTION]
@@ -539,36 +502,46 @@ def transition(k, t, x, m, c, p, u_cmd, w, t_law):
         else:
             m[M_GUIDE] = FR_POS if applied_screw_torque(x, m, p) > 0.0 else FR_NEG
     elif k == G_BACKLASH_POS:
-        m[M_BACKLASH] = BL_POS if m[M_BACKLASH] == BL_GAP else BL_GAP
+        if p[RIGID_CONTACT] > 0.5:
+            _impact(t, x, m, c, p, BL_POS)
+        else:
+            m[M_BACKLASH] = BL_POS if m[M_BACKLASH] == BL_GAP else BL_GAP
     elif k == G_BACKLASH_NEG:
-        m[M_BACKLASH] = BL_NEG if m[M_BACKLASH] == BL_GAP else BL_GAP
+        if p[RIGID_CONTACT] > 0.5:
+            _impact(t, x, m, c, p, BL_NEG)
+        else:
+            m[M_BACKLASH] = BL_NEG if m[M_BACKLASH] == BL_GAP else BL_GAP
     elif k == G_CONTACT:
         bm = m[M_BACKLASH]  # a flank loses or regains its load: contact +- <-> unloaded +-
-        m[M_BACKLASH] = bm + (BL_UNLOADED_POS - BL_POS) if bm <= BL_NEG else bm - (BL_UNLOADED_POS - BL_POS)
+        if p[RIGID_CONTACT] > 0.5:
+            _release(x, m, p)
+        else:
+            m[M_BACKLASH] = bm + (BL_UNLOADED_POS - BL_POS) if bm <= BL_NEG else bm - (BL_UNLOADED_POS - BL_POS)
     elif k == G_STOP:
         if m[M_STOP] == ST_FREE:  # electrode reaches the workpiece: inelastic stop
+            if p[RIGID_CONTACT] > 0.5 and m[M_BACKLASH] == BL_NEG:
+                m[M_BACKLASH] = BL_GAP  # the motor, held back by the screw, runs on into the gap
             _stop_shaft(x, m, p, False, True)
             _touch(x, p, w)
             m[M_STOP] = ST_BLOCKED
             c[C_SINCE] = t
-            if m[M_BACKLASH] == BL_RIGID and m[M_FRICTION] != FR_FREE:
+            if one_body(m, p) and m[M_FRICTION] != FR_FREE:
                 m[M_FRICTION] = FR_STUCK
             if m[M_GUIDE] != FR_FREE:
                 m[M_GUIDE] = FR_STUCK
         else:
             m[M_STOP] = ST_FREE
             c[C_BLOCKED] += t - c[C_SINCE]
-    elif k == G_AMP:
-        m[M_AMP] = amplifier_across(m[M_AMP], u_cmd, p)
 
 
 @jit
-def initialise(t, x, m, c, p, u_cmd, w, t_law):
+def initialise(t, x, m, c, p, v, w, t_law):
     """A shaft at rest with dry friction starts stuck (on a rigid drive the guideway's counts
     as the motor's); the gear in the middle of its backlash; with backlash the screw has its
     own guideway mode; the stop free when there is a workpiece (a finite surface position),
-    with no time on it yet; the amplifier in the region of the command."""
-    m[M_BACKLASH] = BL_GAP if p[BL_ON] > 0.5 else BL_RIGID
+    with no time on it yet. A rigid contact without play starts on its positive flank (the
+    release hands over to the other one if that one pushes)."""
+    m[M_BACKLASH] = (BL_POS if p[RIGID_CONTACT] > 0.5 and p[BL_B] == 0.0 else BL_GAP) if p[BL_ON] > 0.5 else BL_RIGID
     if motor_breakaway(m, p) > 0.0:
         m[M_FRICTION] = FR_STUCK if x[WM] == 0.0 else (FR_POS if x[WM] > 0.0 else FR_NEG)
     else:
@@ -579,14 +552,11 @@ def initialise(t, x, m, c, p, u_cmd, w, t_law):
         m[M_GUIDE] = FR_FREE
     m[M_STOP] = ST_NONE if math.isinf(w) else ST_FREE
     c[C_SINCE], c[C_BLOCKED] = 0.0, 0.0
-    m[M_AMP] = amplifier_region(u_cmd, p)
 
 
 @inline
-def record(t, x, m, c, p, u_cmd, w, t_law, row):
+def record(t, x, m, c, p, v, w, t_law, row):
     """The signals of :data:`SIGNALS`."""
-    row[S_UCMD] = u_cmd
-    row[S_UMOT] = amplifier_voltage(u_cmd, m, p)
     row[S_I] = x[I]
     row[S_WM] = x[WM]
     row[S_THM] = x[THM]
@@ -611,5 +581,4 @@ def record(t, x, m, c, p, u_cmd, w, t_law, row):
     row[S_BMODE] = m[M_BACKLASH]
     row[S_SMODE] = m[M_STOP]
     row[S_GMODE] = m[M_GUIDE]
-    row[S_AMODE] = m[M_AMP]
     row[S_SHORT] = c[C_BLOCKED] + (t - c[C_SINCE] if m[M_STOP] == ST_BLOCKED else 0.0)

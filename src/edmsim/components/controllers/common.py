@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from edmsim.components.amplifier import input_range_v
 from edmsim.components.base import Component, Guard, Input, Mode, Signal, State
-from edmsim.components.servo_drive import input_range_v
 
 if TYPE_CHECKING:  # pragma: no cover
     from collections.abc import Callable, Mapping

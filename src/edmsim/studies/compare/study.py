@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from edmsim.components.servo_drive import input_range_v
+from edmsim.components.amplifier import input_range_v
 from edmsim.config.blocks import SystemParams
 from edmsim.errors import ParameterError
 from edmsim.simulation.batch import simulate_batch
