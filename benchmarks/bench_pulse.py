@@ -51,7 +51,13 @@ def compare(label: str, base: SystemParams, repeats: int) -> None:
 
 
 def main() -> None:
-    overrides = {key: float(value) for key, _, value in (arg.partition("=") for arg in sys.argv[1:] if "=" in arg)}
+    overrides = {}
+    for key, _, value in (arg.partition("=") for arg in sys.argv[1:] if "=" in arg):
+        try:
+            overrides[key] = float(value)
+        except ValueError:
+            sys.exit(f"{key} = {value!r} is not allowed: a change of the preset takes a number "
+                     "(e.g. pulse.window_s=1e-3).")
     preset = edmsim.lee2016().with_values(overrides)
     quick = "--quick" in sys.argv
     cases = [("edm, 0.5 s", {"experiment.edm_duration_s": 0.5, "solver.output_interval_s": 1e-4}, 3)]

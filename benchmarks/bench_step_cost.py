@@ -14,9 +14,9 @@ the machine's load falls on all of them alike. Each subprocess measures, after a
   repeated calls, per right-hand-side evaluation and per accepted step, and, for trees that
   can record a selection, ``run, time only``: the same run recording only the time.
 
-Run: ``python benchmarks/bench_step_cost.py`` (defaults: this tree and 0.2.0 at
-/work/wt/v020, made by ``git worktree add --detach /work/wt/v020 e8d8f93``), or name the
-trees, ``--tree before=/work/main/src --tree after=src``. Quote the ratios of one run.
+Run: ``python benchmarks/bench_step_cost.py`` (this tree alone), or name the trees side by
+side, ``--tree before=OLD/src --tree after=src --tree 0.2.0=V020/src`` (version 0.2.0:
+``git worktree add --detach V020 e8d8f93``). Quote the ratios of one run.
 """
 
 from __future__ import annotations
@@ -197,8 +197,10 @@ def main() -> None:
     if args.probe:
         print(json.dumps(probe(args.repeats)))
         return
-    trees = dict(t.split("=", 1) for t in args.tree) if args.tree else {"this tree": str(here),
-                                                                       "0.2.0": "/work/wt/v020/src"}
+    for tree in args.tree or ():
+        if "=" not in tree or not Path(tree.split("=", 1)[1], "edmsim").is_dir():
+            parser.error(f"--tree {tree!r} is not allowed: give LABEL=SRC, SRC a folder holding the edmsim package.")
+    trees = dict(t.split("=", 1) for t in args.tree) if args.tree else {"this tree": str(here)}
     results: dict[str, list[dict[str, float]]] = {label: [] for label in trees}
     for turn in range(args.rounds):
         for label, src in trees.items():

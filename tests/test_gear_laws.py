@@ -123,15 +123,17 @@ def test_without_play_the_ideal_law_is_the_rigid_gear(preset: SystemParams) -> N
     outs = [run(p, "servo", 0.1, rtol=1e-10, atol=1e-13, output_interval_s=1e-4) for p in (rigid, no_play)]
     z_rigid, z_ideal = (column(o, "electrode_position_m") for o in outs)
     travel = np.ptp(z_rigid)
-    assert np.max(np.abs(z_ideal - z_rigid)) <= 1e-6 * travel
-    assert column(outs[1], "impact_loss_j")[-1] <= 1e-12 * column(outs[1], "electrical_energy_j")[-1]
+    assert np.max(np.abs(z_ideal - z_rigid)) <= 100 * 1e-10 * travel
+    impact = [column(o, "impact_loss_j")[-1] for o in outs]  # the shaft's sticking resets, nothing of the gear
+    assert impact[1] == pytest.approx(impact[0], rel=1e-6, abs=1e-12 * column(outs[1], "electrical_energy_j")[-1])
 
 
 def test_the_ideal_law_is_the_limit_of_the_elastic_one_as_the_stiffness_grows(preset: SystemParams) -> None:
     """An elastic contact of stiffness k and a damping ratio that grows as k^(1/4) (so that its
     impacts become perfectly inelastic and its relaxation time c / k vanishes) tends to the
     ideal law: the electrode's largest distance from the ideal law's path falls with k from
-    1e5 N m/rad on (at 1e4 the contact still rebounds), at an order of at least 1/4."""
+    1e5 N m/rad on (at 1e4 the contact still rebounds), at first order, as a penalty contact's
+    penetration ``T / k`` does (measured 1.09; asserted at least 0.8)."""
     jm, jl, n = _inertias(preset)
     mu = jm * jl / (jm * n**2 + jl)  # the mesh's reduced inertia at the screw
     ideal = run(preset.with_values(IDEAL), "servo", 0.1, rtol=1e-9, atol=1e-12, output_interval_s=1e-5)
@@ -147,4 +149,4 @@ def test_the_ideal_law_is_the_limit_of_the_elastic_one_as_the_stiffness_grows(pr
     errors = np.array(errors)
     assert np.all(np.diff(errors) < 0), errors
     order = -np.polyfit(np.log10(stiffness), np.log10(errors), 1)[0]
-    assert order >= 0.25, (order, errors)
+    assert order >= 0.8, (order, errors)
