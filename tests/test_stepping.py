@@ -200,6 +200,28 @@ def test_vectorised_copies_equal_single_environments_and_autoreset_on_the_next_s
     assert vector.observation_space.shape == (3, 3) and vector.action_space.shape == (3, 1)
 
 
+def test_each_pulse_episode_draws_its_own_pulse_train_from_the_reset_seed(preset: SystemParams) -> None:
+    """With the pulse-level process an episode's ``pulse.seed`` comes from the environment's
+    generator: the same reset seed repeats the gap voltage the servo sees to the bit, another
+    seed gives another pulse train, and the copies of a vector environment (seeds 0, 1, 2)
+    machine under pulse trains of their own, though they get the same actions."""
+    params = preset.with_values({"process.model": "pulse", "experiment.initial_electrode_position_m": 25e-6})
+    env = EDMGapEnv(params)  # 25 um from the workpiece: sparks from the first window on
+    action = np.array([0.3], dtype=np.float32)
+
+    def gap_voltages(seed: int) -> list[float]:
+        env.reset(seed=seed)
+        return [float(env.step(action)[0][0]) for _ in range(20)]
+
+    first = gap_voltages(1)
+    assert gap_voltages(1) == first and gap_voltages(2) != first
+    vector = EDMGapVectorEnv(3, params)
+    vector.reset(seed=0)
+    for _ in range(20):
+        obs = vector.step(np.full((3, 1), 0.3, dtype=np.float32))[0]
+    assert len({float(v) for v in obs[:, 0]}) == 3
+
+
 def test_a_vector_step_that_fails_at_the_solver_wants_a_reset(preset: SystemParams) -> None:
     """A failed compiled call leaves the copies where the failure left them, so the vector
     environment refuses to step on until a reset, which starts the copies afresh."""

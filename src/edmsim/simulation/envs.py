@@ -18,6 +18,10 @@ nonlinear EDM servo every control period, to machine down to a target depth.
   truncates after ``time_limit_s``.
 * ``randomize``: relative uniform scatter of plant parameters drawn per episode from the
   environment's seeded generator, e.g. ``{"friction.coulomb_torque_nm": 0.3}``.
+* With the pulse-level process (``process.model = "pulse"``) each episode draws its
+  ``pulse.seed`` from that generator too, after the scatter: ``reset(seed=s)`` repeats an
+  episode's pulse train to the bit, and other seeds (and the copies of the vector
+  environment) see pulse trains of their own.
 
 ``gymnasium.make("edmsim/EDMGap-v0", target_depth_m=...)`` builds it once ``edmsim.simulation.envs``
 is imported.
@@ -51,6 +55,8 @@ ENV_ID = "edmsim/EDMGap-v0"
 """``gymnasium.make(ENV_ID, **kwargs)`` builds :class:`EDMGapEnv` (registered on import)."""
 
 _OBSERVED = ("measured_gap_voltage_v", "electrode_position_m", "electrode_velocity_m_s")
+PULSE_SEEDS = 10**6
+"""An episode's pulse seed is drawn uniformly below this (the typical range of ``pulse.seed``)."""
 
 
 def _bounds(params: SystemParams, target_depth_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -66,13 +72,15 @@ def _bounds(params: SystemParams, target_depth_m: float) -> tuple[np.ndarray, np
 
 
 def _scatter(params: SystemParams, randomize: dict[str, float], rng: np.random.Generator) -> SystemParams:
-    if not randomize:
-        return params
-    values = {}
+    """An episode's parameters: the ``randomize`` scatter, then, for the pulse-level process, a
+    pulse seed of its own, both drawn from the episode's generator ``rng``."""
+    values: dict[str, float] = {}
     for path, rel in randomize.items():
         section, _, key = path.partition(".")
         values[path] = float(getattr(getattr(params, section), key)) * (1.0 + rel * rng.uniform(-1.0, 1.0))
-    return params.with_values(values)
+    if params.process.model == "pulse":
+        values["pulse.seed"] = int(rng.integers(PULSE_SEEDS))
+    return params.with_values(values) if values else params
 
 
 def _check_randomize(params: SystemParams, randomize: object) -> dict[str, float]:
