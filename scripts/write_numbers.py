@@ -685,9 +685,9 @@ class Preset:
 def preset() -> Preset:
     """The constants, from the preset's values by the model's equations (docs/guide/model.md)."""
     import edmsim
+    from edmsim.components.amplifier import input_range_v
     from edmsim.components.controllers.pid import PIDParams
     from edmsim.components.process.equations import reference_gap_m
-    from edmsim.components.servo_drive import input_range_v
     from edmsim.simulation.experiments import FIG12_LEVEL_M
 
     p = edmsim.lee2016()

@@ -37,14 +37,15 @@ def test_a_parameter_read_through_a_derived_value_is_found() -> None:
 
 def test_every_parameter_is_read_by_a_component_or_sets_up_the_run() -> None:
     """No dead parameter: what no component reads is a duration, the solver's, or
-    ``process.model`` and ``friction.kind``, which choose the process component and the
-    friction law themselves."""
+    ``process.model``, ``friction.kind`` and ``backlash.kind``, which choose the process
+    component, the friction law and the gear contact law themselves."""
     read = {path for paths in edmsim_docs.readers().values() for path in paths}
     fields = {path for module in edmsim_docs.component_modules().values()
               for path, _ in edmsim_docs.field_paths(edmsim_docs.preset_for(module))}
     unread = fields - read
     assert unread == {"experiment.open_loop_duration_s", "experiment.servo_duration_s", "experiment.edm_duration_s",
-                      "process.model", "friction.kind"} | {p for p in fields if p.startswith("solver.")}
+                      "process.model", "friction.kind", "backlash.kind"} | {
+        p for p in fields if p.startswith("solver.")}
 
 
 def test_every_component_module_has_its_page() -> None:
