@@ -263,7 +263,7 @@ def instance(component: Component, namespace: str, *, connect: Mapping[str, str]
     >>> from edmsim.components import servo_drive
     >>> x = instance(servo_drive.COMPONENT, "x")
     >>> x.name, x.inputs[0].name, x.outputs[0]
-    ('x.servo_drive', 'x.voltage_cmd_v', 'x.electrode_position_m')
+    ('x.servo_drive', 'x.motor_voltage_v', 'x.electrode_position_m')
     """
     if not namespace.isidentifier():
         raise WiringError(f"namespace = {namespace!r} is not allowed: it must be a Python identifier such as 'x_axis'.")
