@@ -147,7 +147,9 @@ class SteppingSession(RunSession):
         # the state of the run (work rows, modes, memory, guard rows and the signals at time_s, a
         # column) as views of one block, so that a period saves it and a failure restores it in one copy
         parts = (self.work, self.mode, self.mem, self.g, np.zeros((self.sel.size, 1)))
-        self._state = np.zeros(sum(part.size for part in parts), np.int64)  # every part has 8-byte items
+        if any(part.itemsize != 8 for part in parts):  # the block is of 8-byte items
+            raise TypeError(f"the stepping state needs 8-byte items, not {[part.dtype.name for part in parts]}.")
+        self._state = np.zeros(sum(part.size for part in parts), np.int64)
         views: list[Any] = []  # each part's dtype and shape, on the block
         start = 0
         for part in parts:
