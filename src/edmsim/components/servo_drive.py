@@ -37,16 +37,22 @@ separating gear held a nearly zero force, and Rodas4 then needed sub-microsecond
 Electrode position
 ``z = z0 - (p / 2 pi) theta_screw``: positive rotation feeds towards the workpiece.
 
-With the terminal voltage ``v`` (the amplifier's output), the
-sliding friction ``T_f = sgn(omega_m) (T_C + (T_S - T_C) exp(-(omega_m / omega_s)^2))`` and
-the screw-side load inertia ``J_L = J_s + m (p / 2 pi)^2``:
+With the terminal voltage ``v`` (the amplifier's output) and the screw-side load inertia
+``J_L = J_s + m (p / 2 pi)^2``: the paper's armature circuit (1), rotor (2) and friction (3)
+(its viscous part ``B_m omega_m`` written in (2), its Coulomb part with a Stribeck curve from
+the breakaway torque), and the lead-screw load of Fig. 6a, for which the paper writes no
+equation (Newton's second law):
 
 .. math::
 
     L_a \\frac{di}{dt} = v - R_a i - K_e \\omega_m \\qquad \\text{(1)}
 
-    J_m \\frac{d\\omega_m}{dt} = K_t i - B_m \\omega_m - T_f - \\frac{T_c}{n}, \\qquad
-    J_L \\frac{d\\omega_s}{dt} = T_c - B_s \\omega_s \\qquad \\text{(2), (3)}
+    J_m \\frac{d\\omega_m}{dt} = K_t i - B_m \\omega_m - T_f - \\frac{T_c}{n} \\qquad \\text{(2)}
+
+    T_f = \\operatorname{sgn}(\\omega_m) \\left(T_C + (T_S - T_C)
+    e^{-(\\omega_m / \\omega_s)^2}\\right) \\qquad \\text{(3)}
+
+    J_L \\frac{d\\omega_s}{dt} = T_c - B_s \\omega_s \\qquad \\text{(Fig. 6a)}
 
 where ``T_c = max(0, k (phi - b) + c dphi/dt)`` on the positive flank (mirrored on the
 negative one, 0 in the gap) is the gear contact torque at the screw, ``phi = theta_m / n -
@@ -310,8 +316,9 @@ def one_body_acceleration(x, m, p, tf):
 @jit
 def constraint_torque(x, m, p, t_law):
     """The torque a rigid contact transmits to the screw while the bodies move as one, from
-    the screw's equation (3): ``T_c = J_L domega_s/dt + B_s omega_s - T_g`` with ``omega_s =
-    omega_m / n`` (the guideway is refused with the ideal law)."""
+    the screw's equation of motion (Fig. 6a, the module docstring): ``T_c = J_L domega_s/dt
+    + B_s omega_s - T_g`` with ``omega_s = omega_m / n`` (the guideway is refused with the
+    ideal law)."""
     n = p[N]
     dwm = one_body_acceleration(x, m, p, shaft_friction(x, m, p, t_law))
     return load_inertia(p) * dwm / n + p[BS] * x[WM] / n - p[TG]
@@ -375,13 +382,13 @@ def guards(t, x, m, c, p, v, w, t_law, g):
     for k in range(N_GUARDS):
         g[k] = 1.0
     fm = m[M_FRICTION]
-    rigid = one_body(m, p)
+    as_one_body = one_body(m, p)
     blocked = m[M_STOP] == ST_BLOCKED
     if fm == FR_POS:
         g[G_FRICTION] = x[WM]
     elif fm == FR_NEG:
         g[G_FRICTION] = -x[WM]
-    elif fm == FR_STUCK and not (rigid and blocked):
+    elif fm == FR_STUCK and not (as_one_body and blocked):
         g[G_FRICTION] = motor_breakaway(m, p) - abs(applied_motor_torque(x, m, p))
     gm = m[M_GUIDE]
     if gm == FR_POS:
@@ -390,10 +397,10 @@ def guards(t, x, m, c, p, v, w, t_law, g):
         g[G_GUIDE] = -x[WS]
     elif gm == FR_STUCK and not blocked:
         g[G_GUIDE] = p[TGW] - abs(applied_screw_torque(x, m, p))
-    if rigid and m[M_BACKLASH] != BL_RIGID and not blocked:  # rigid contact: the force that pushes the flank
+    if as_one_body and m[M_BACKLASH] != BL_RIGID and not blocked:  # rigid contact: the force that pushes the flank
         push = -p[TG] if fm == FR_STUCK else constraint_torque(x, m, p, t_law)
         g[G_CONTACT] = push if m[M_BACKLASH] == BL_POS else -push
-    if not rigid:
+    if not as_one_body:
         phi = x[THM] / p[N] - x[THS]
         bm = m[M_BACKLASH]
         if bm == BL_GAP:
@@ -411,7 +418,7 @@ def guards(t, x, m, c, p, v, w, t_law, g):
     if m[M_STOP] == ST_FREE:
         g[G_STOP] = electrode_position(x, p) - w
     elif blocked:
-        g[G_STOP] = applied_motor_torque(x, m, p) if rigid else applied_screw_torque(x, m, p)
+        g[G_STOP] = applied_motor_torque(x, m, p) if as_one_body else applied_screw_torque(x, m, p)
 
 
 @jit
@@ -439,6 +446,14 @@ def _touch(x, p, w):
 
 
 @jit
+def _leave_workpiece(t, m, c):
+    """The electrode leaves the workpiece: the stop is free again, and the time on the
+    workpiece since it came to rest joins the time there before."""
+    m[M_STOP] = ST_FREE
+    c[C_BLOCKED] += t - c[C_SINCE]
+
+
+@jit
 def _impact(t, x, m, c, p, flank):
     """A flank of the rigid contact closes: a perfectly inelastic impact that conserves the
     angular momentum reflected to the motor, ``J_m omega_m + (J_L / n) omega_s``, and leaves
@@ -453,8 +468,7 @@ def _impact(t, x, m, c, p, flank):
         if flank == BL_POS:
             common = 0.0
         else:
-            m[M_STOP] = ST_FREE
-            c[C_BLOCKED] += t - c[C_SINCE]
+            _leave_workpiece(t, m, c)
     x[WM] = common
     x[WS] = common / n
     m[M_BACKLASH] = flank
@@ -530,8 +544,7 @@ def transition(k, t, x, m, c, p, v, w, t_law):
             if m[M_GUIDE] != FR_FREE:
                 m[M_GUIDE] = FR_STUCK
         else:
-            m[M_STOP] = ST_FREE
-            c[C_BLOCKED] += t - c[C_SINCE]
+            _leave_workpiece(t, m, c)
 
 
 @jit
