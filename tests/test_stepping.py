@@ -237,6 +237,18 @@ def test_a_vector_step_that_fails_at_the_solver_wants_a_reset(preset: SystemPara
     assert np.array_equal(vector.reset(seed=0)[0], obs)
 
 
+def test_a_vector_environment_refuses_to_step_before_its_first_reset() -> None:
+    """Its copies have no state until reset(): a step is refused in one sentence, and after
+    the reset the copies step."""
+    vector = EDMGapVectorEnv(2)
+    actions = np.full((2, 1), 0.5, dtype=np.float32)
+    with pytest.raises(ParameterError, match=r"has not been reset since it was built"):
+        vector.step(actions)
+    vector.reset(seed=0)
+    obs, rewards, terminated, truncated, _ = vector.step(actions)
+    assert obs.shape == (2, 3) and np.isfinite(rewards).all() and not (terminated | truncated).any()
+
+
 def test_the_environment_is_registered_with_gymnasium() -> None:
     import gymnasium as gym
 

@@ -40,8 +40,9 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import VectorEnv
 
-from edmsim.compiler.jit import jit
+from edmsim.compiler.jit import jit, python_function
 from edmsim.components.amplifier import input_range_v
+from edmsim.components.servo_drive import ST_BLOCKED
 from edmsim.config.blocks import SystemParams, checked_params
 from edmsim.config.presets import lee2016
 from edmsim.errors import ParameterError, SimulationError
@@ -134,12 +135,34 @@ def _action_values(action: object, n: int, name: str) -> np.ndarray:
 
 
 @jit
+def _step_outcome(
+    w_before_m: float, w_m: float, stop_mode: float, w0_m: float, time_s: float, reward_scale_m: float, penalty: float,
+    target_depth_m: float, time_limit_end_s: float,
+) -> tuple[float, float, bool, bool, bool]:
+    """A step's reward, depth, short circuit, terminated and truncated (the module docstring)
+    from the workpiece surface before and after it, the stop mode at its end, the surface at
+    the episode's start and the time: written once, for every copy of the compiled
+    :func:`_copies_outcome` and, in Python (:data:`_step_outcome_in_python`), for
+    :meth:`EDMGapEnv.step`."""
+    shorted = stop_mode == ST_BLOCKED  # on the workpiece at the end of the period: nothing removed
+    reward = (w_before_m - w_m) / reward_scale_m - (penalty if shorted else 0.0)
+    depth_m = w0_m - w_m
+    terminated = depth_m >= target_depth_m
+    return reward, depth_m, shorted, terminated, not terminated and time_s >= time_limit_end_s
+
+
+_step_outcome_in_python = python_function(_step_outcome)
+""":func:`_step_outcome` in Python, for one environment's step: a call into numba there would cost more than the
+formula (2-5 % of the step)."""
+
+
+@jit
 def _copies_outcome(out: np.ndarray, obs_index: np.ndarray, w_index: int, stop_index: int, low: np.ndarray,
                     high: np.ndarray, w_before: np.ndarray, w0: np.ndarray, time_s: np.ndarray, running: np.ndarray,
                     reward_scale_m: float, penalty: float, target_depth_m: float, time_limit_end_s: float,
                     obs: np.ndarray, rewards: np.ndarray, terminated: np.ndarray, truncated: np.ndarray) -> None:
-    """The step's outcome for every copy, as :meth:`EDMGapEnv.step` gives it for one (the
-    module docstring), into ``obs``, ``rewards``, ``terminated`` and ``truncated``: in one
+    """The step's outcome for every copy (:func:`_step_outcome`, as :meth:`EDMGapEnv.step`
+    gives it for one), into ``obs``, ``rewards``, ``terminated`` and ``truncated``: in one
     compiled call, where numpy would take twenty small ones. A copy that is not ``running``
     (reset on this step) earns 0 and ends nothing. The observation is numpy's ``clip`` of the
     float32 signal: NaN stays, and ``x > low ? x : low``, then ``x < high ? x : high``."""
@@ -153,11 +176,9 @@ def _copies_outcome(out: np.ndarray, obs_index: np.ndarray, w_index: int, stop_i
         if not running[k]:
             rewards[k], terminated[k], truncated[k] = 0.0, False, False
             continue
-        w = out[k, w_index, 0]
-        shorted = 1.0 if out[k, stop_index, 0] == 2.0 else 0.0  # on the workpiece at the end of the period
-        rewards[k] = (w_before[k] - w) / reward_scale_m - penalty * shorted
-        terminated[k] = w0[k] - w >= target_depth_m
-        truncated[k] = not terminated[k] and time_s[k] >= time_limit_end_s
+        rewards[k], _, _, terminated[k], truncated[k] = _step_outcome(
+            w_before[k], out[k, w_index, 0], out[k, stop_index, 0], w0[k], time_s[k], reward_scale_m, penalty,
+            target_depth_m, time_limit_end_s)
 
 
 class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -212,13 +233,10 @@ class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
         row = self._row
         w_before = float(row[self._w_index])
         self.stepper.advance(u)
-        w = float(row[self._w_index])
-        shorted = row[self._stop_index] == 2  # on the workpiece at the end of the period
-        reward = (w_before - w) / self.reward_scale_m - self.short_circuit_penalty * float(shorted)
-        depth = self._w0 - w
-        terminated = depth >= self.target_depth_m
         time_s = self.stepper.time_s
-        truncated = not terminated and time_s >= self._time_limit_end_s
+        reward, depth, shorted, terminated, truncated = _step_outcome_in_python(
+            w_before, float(row[self._w_index]), row[self._stop_index], self._w0, time_s, self.reward_scale_m,
+            self.short_circuit_penalty, self.target_depth_m, self._time_limit_end_s)
         return self._observation(), reward, terminated, truncated, {"time_s": time_s, "depth_m": depth,
                                                                    "short_circuit": bool(shorted)}
 
@@ -266,6 +284,7 @@ class EDMGapVectorEnv(VectorEnv):
         self._lockstep = True  # every copy at the same time: one compiled call on the whole buffers
         self._command = system.param_index("external_command.command_v")
         self._rngs: list[np.random.Generator] = []
+        self._needs_reset = True  # until reset(): never reset, or the last step failed at the solver
 
     def _reset_one(self, k: int) -> None:
         params = _scatter(self.env.base, self.env.randomize, self._rngs[k])
@@ -288,6 +307,7 @@ class EDMGapVectorEnv(VectorEnv):
             self._reset_one(k)
         self._done[:] = False
         self._lockstep = True
+        self._needs_reset = False
         return self._observations(), {}
 
     def _advance(self, sel: np.ndarray | None, t_end_s: float) -> None:
@@ -297,7 +317,7 @@ class EDMGapVectorEnv(VectorEnv):
         t0 = float(self._time[0 if sel is None else sel[0]])
         self._mod.advance_batch(p, t0, t_end_s, *self._settings, out, stats, work, mode, mem, g, status)
         if status.any():
-            self._rngs = []  # the copies are where the failure left them: step() wants a reset() first
+            self._needs_reset = True  # the copies are where the failure left them
             raise SimulationError(f"a copy failed at the solver at t = {t0:.6g} s: "
                                   f"{S.STATUS_MESSAGES[int(status[status != S.STATUS_OK][0])]}; reset() to go on.")
         if sel is None:
@@ -324,7 +344,7 @@ class EDMGapVectorEnv(VectorEnv):
         """Advance every running copy one period; a copy that ended on the previous step is
         reset instead (its action ignored, reward 0), as Gymnasium's next-step autoreset."""
         values = _action_values(actions, self.num_envs, "actions")
-        if not self._rngs:
+        if self._needs_reset:
             raise ParameterError("the environment has not been reset since it was built or its last step failed: "
                                  "call reset() before step().")
         restart = self._done  # the copies that ended on the previous step
