@@ -14,9 +14,10 @@ motor. Guideway friction (``drivetrain.guideway_friction_n > 0``): a Coulomb for
 ram, ``F p / 2 pi`` at the screw, with a true stuck state while the screw-side torque stays
 below it; on a rigid drive it adds ``F p / (2 pi n)`` to the motor's dry friction.
 
-Motor, gear, screw and ram are one mechanical body whenever the gear is rigid or the shaft
-sticks, so their dynamics are one component; the static laws it uses (the friction curve)
-are the functions of :mod:`edmsim.components.nonlinearities`.
+Motor, gear, screw and ram are one component because their stuck states and rigid contacts
+couple them: a rigid gear or a rigid contact makes them one body, and a stuck shaft or
+guideway holds its side against the torque the gear passes on. The static laws it uses (the
+friction curve) are the functions of :mod:`edmsim.components.nonlinearities`.
 The shaft friction law is chosen by ``friction.kind`` (:mod:`edmsim.components.friction`):
 the Karnopp law's stick-slip modes are this component's (they reset and hold the body's
 speed), packed from the law's ``body_friction``; a law with a state of its own (LuGre) is a
