@@ -31,15 +31,21 @@ def _travel(params: SystemParams) -> float:
     return params.experiment.initial_electrode_position_m - params.experiment.servo_target_position_m
 
 
+def _deviations_m(plant: SystemParams, ideal: SystemParams) -> tuple[float, float]:
+    """The largest distance of the servo position on ``plant`` from the PID's on ``ideal``
+    (the plant without the nonlinearity compensated): with the plain PID, and compensated."""
+    target = _position(ideal)
+    plain, compensated = (float(np.max(np.abs(_position(p) - target))) for p in (plant, plant.with_values(KIND)))
+    return plain, compensated
+
+
 def test_friction_feedforward_with_the_exact_model_tracks_like_the_frictionless_servo(preset: SystemParams) -> None:
     """Friction only (dead band and backlash off): the feed-forward of the plant's own
     Coulomb/Stribeck curve brings the run within 0.2 % of the travel of the frictionless one
     (the stuck phases and the current's lag behind the voltage are what is left), at least
     5 times closer than the plain PID."""
     plant = preset.with_values({"dead_zone.enabled": False, "backlash.enabled": False})
-    target = _position(plant.with_values({"friction.enabled": False}))
-    plain = np.max(np.abs(_position(plant) - target))
-    compensated = np.max(np.abs(_position(plant.with_values(KIND)) - target))
+    plain, compensated = _deviations_m(plant, plant.with_values({"friction.enabled": False}))
     assert compensated <= 2e-3 * _travel(plant)
     assert compensated * 5 <= plain
 
@@ -59,9 +65,7 @@ def test_dead_zone_inverse_is_undone_by_the_dead_band_outside_its_smoothing(
 
 def test_dead_zone_inverse_brings_the_servo_back_to_the_one_without_a_dead_band(preset: SystemParams) -> None:
     plant = preset.with_values({"friction.enabled": False, "backlash.enabled": False})
-    target = _position(plant.with_values({"dead_zone.enabled": False}))
-    plain = np.max(np.abs(_position(plant) - target))
-    compensated = np.max(np.abs(_position(plant.with_values(KIND)) - target))
+    plain, compensated = _deviations_m(plant, plant.with_values({"dead_zone.enabled": False}))
     assert compensated <= 1e-3 * _travel(plant)
     assert compensated * 5 <= plain
 

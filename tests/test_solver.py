@@ -31,6 +31,7 @@ from edmsim.components.servo_drive import (
     FR_POS,
     FR_STUCK,
 )
+from edmsim.engine.system import KernelRun
 from edmsim.simulation.experiments import system_for
 from edmsim.solver.status import STATUS_MAX_STEPS, STATUS_OK
 
@@ -56,6 +57,11 @@ def _between_coulomb_and_breakaway(preset: SystemParams, **changes: float) -> Sy
     f, m = preset.friction, preset.motor
     torque = 0.5 * (f.coulomb_torque_nm + f.breakaway_torque_nm)
     return _open_loop_only_friction(preset, torque * m.armature_resistance_ohm / m.torque_constant_nm_per_a, **changes)
+
+
+def _one_second_open_loop(params: SystemParams) -> KernelRun:
+    """1 s of the open loop at the tolerances the stiction tests and their control case share."""
+    return run(params, "open-loop", 1.0, rtol=1e-8, atol=1e-11, output_interval_s=1e-3, max_step_s=1e-2)
 
 
 # --- eqs. (1)-(2): the linear motor -------------------------------------------------------------
@@ -142,15 +148,7 @@ def test_stuck_shaft_does_not_move_below_breakaway(
         volts,
         **{"motor.armature_inductance_h": m.armature_inductance_h * inductance_factor},
     )
-    out = run(
-        params,
-        "open-loop",
-        1.0,
-        rtol=1e-8,
-        atol=1e-11,
-        output_interval_s=1e-3,
-        max_step_s=1e-2,
-    )
+    out = _one_second_open_loop(params)
     current = column(out, "current_a")
     assert current[-1] == pytest.approx(
         volts / m.armature_resistance_ohm, rel=1e-3
@@ -185,15 +183,7 @@ def test_stuck_shaft_does_not_creep_over_a_long_run(preset: SystemParams) -> Non
 def test_same_torque_moves_the_shaft_without_stiction(preset: SystemParams) -> None:
     """Control case: the torque of the stuck tests exceeds Coulomb, so with breakaway = Coulomb it slides."""
     params = _between_coulomb_and_breakaway(preset, **{"friction.stiction_enabled": False})
-    out = run(
-        params,
-        "open-loop",
-        1.0,
-        rtol=1e-8,
-        atol=1e-11,
-        output_interval_s=1e-3,
-        max_step_s=1e-2,
-    )
+    out = _one_second_open_loop(params)
     assert column(out, "motor_angle_rad")[-1] > 0.0
     assert column(out, "motor_speed_rad_s")[-1] > 0.0
 

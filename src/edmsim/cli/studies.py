@@ -3,7 +3,9 @@ its spec or options here and runs in :mod:`edmsim.studies` (imported when it run
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -11,6 +13,19 @@ from edmsim.cli.common import clean, load_params, source_options
 from edmsim.io.provenance import check_folder, write_provenance
 
 __all__ = ["benchmark", "compare", "fit", "sweep", "tune"]
+
+
+def _tuning_budget(generations: int, population: int) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """``--generations`` and ``--population``: the tuning budget of every controller, by
+    default ``generations`` generations of ``population`` candidates per tuned parameter."""
+
+    def add(command: Callable[..., Any]) -> Callable[..., Any]:
+        command = click.option("--population", type=click.IntRange(2, 100), default=population, show_default=True,
+                               help="Candidates per tuned parameter and generation.")(command)
+        return click.option("--generations", type=click.IntRange(1, 1000), default=generations, show_default=True,
+                            help="Tuning generations per controller.")(command)
+
+    return add
 
 
 @click.command()
@@ -82,10 +97,7 @@ def fit(spec: Path, out: Path, progress: bool) -> None:
 @click.command()
 @source_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output directory.")
-@click.option("--generations", type=click.IntRange(1, 1000), default=15, show_default=True,
-              help="Tuning generations per controller.")
-@click.option("--population", type=click.IntRange(2, 100), default=6, show_default=True,
-              help="Candidates per tuned parameter and generation.")
+@_tuning_budget(generations=15, population=6)
 @click.option("--seeds", type=click.IntRange(1, 100), default=3, show_default=True,
               help="Independent tuning runs per controller (seeds SEED, SEED+1, ...).")
 @click.option("--plants", type=click.IntRange(1, 1000), default=16, show_default=True,
@@ -116,10 +128,7 @@ def compare(
               help="Units every controller machines: pulse seeds SEED .. SEED+N-1, each on its own perturbed plant.")
 @click.option("--duration", type=click.FloatRange(0.0, min_open=True), default=2.0, show_default=True,
               metavar="SECONDS", help="Machining measured in each unit's run (after a 0.2 s approach).")
-@click.option("--generations", type=click.IntRange(1, 1000), default=8, show_default=True,
-              help="Tuning generations per controller.")
-@click.option("--population", type=click.IntRange(2, 100), default=5, show_default=True,
-              help="Candidates per tuned parameter and generation.")
+@_tuning_budget(generations=8, population=5)
 @click.option("--tuning-seeds", type=click.IntRange(1, 100), default=2, show_default=True,
               help="Tuning units every candidate machines: pulse seeds after the units', each its own plant.")
 @click.option("--tuning-duration", type=click.FloatRange(0.0, min_open=True), default=2.0, show_default=True,

@@ -101,6 +101,14 @@ class KernelRun:
         return self.out[:, self.names.index(name)]
 
 
+def _index(names: tuple[str, ...], name: str, what: str) -> int:
+    """The position of ``name`` in ``names``, or a KeyError that names ``what`` it is and the choices."""
+    try:
+        return names.index(name)
+    except ValueError:
+        raise KeyError(f"no {what} {name!r}; available: {', '.join(names)}") from None
+
+
 class System:
     """Components wired by the names of their wires, in evaluation order.
 
@@ -169,32 +177,23 @@ class System:
     # --- names to indices -------------------------------------------------------------------------
     def signal_index(self, name: str) -> int:
         """Column of signal ``name`` in the output rows."""
-        try:
-            return self.signal_names.index(name)
-        except ValueError:
-            raise KeyError(f"no signal {name!r}; available: {', '.join(self.signal_names)}") from None
+        return _index(self.signal_names, name, "signal")
 
     def state_index(self, name: str) -> int:
         """Slot of state ``name``."""
-        try:
-            return self.state_names.index(name)
-        except ValueError:
-            raise KeyError(f"no state {name!r}; available: {', '.join(self.state_names)}") from None
+        return _index(self.state_names, name, "state")
 
     def param_index(self, name: str) -> int:
         """Slot of parameter ``component.name``."""
-        try:
-            return self.param_names.index(name)
-        except ValueError:
-            raise KeyError(f"no parameter {name!r}; available: {', '.join(self.param_names)}") from None
+        return _index(self.param_names, name, "parameter")
 
     def mode_index(self, name: str) -> int:
         """Slot of mode variable ``name``."""
-        return self.mode_names.index(name)
+        return _index(self.mode_names, name, "mode")
 
     def guard_index(self, name: str) -> int:
         """Slot of guard ``name``."""
-        return [g.name for g in self.guard_list].index(name)
+        return _index(tuple(g.name for g in self.guard_list), name, "guard")
 
     # --- parameters and start ---------------------------------------------------------------------
     def pack(self, params: SystemParams) -> np.ndarray:

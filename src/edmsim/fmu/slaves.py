@@ -123,6 +123,22 @@ class _Adapter:
 
         return store
 
+    def _declaration(self, v: Variable, causality: Any, variability: Any, initial: Any) -> dict[str, Any]:
+        """The keywords that declare ``v`` in the FMI version of the enums ``causality``,
+        ``variability`` and ``initial`` (both versions name their members alike): a parameter
+        fixed or tunable and exact, an input continuous, an output continuous if real (else
+        discrete) and calculated; its description, getter and setter."""
+        if v.kind == "parameter":
+            timing = (variability.tunable if v.tunable else variability.fixed), initial.exact
+        elif v.kind == "input":
+            timing = variability.continuous, None
+        else:
+            timing = (variability.continuous if v.type == "real" else variability.discrete), initial.calculated
+        return {
+            "causality": getattr(causality, v.kind), "variability": timing[0], "initial": timing[1],
+            "description": v.description, "getter": self._getter(v), "setter": self._setter(v),
+        }
+
     def exit_initialization_mode(self) -> bool:
         """Start the run with the values set so far (a bad one is logged, and fails the first step)."""
         if self._failure is None:
@@ -157,22 +173,9 @@ class Fmi2Adapter(_Adapter):
         super().__init__(**kwargs)
         model = self._open(DefaultExperiment)
         classes = {"real": Real, "integer": Integer, "boolean": Boolean}
-        causality = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
-                     "output": Fmi2Causality.output}
         self._units: list[str] = []
         for v in model.variables:
-            if v.kind == "parameter":
-                variability = Fmi2Variability.tunable if v.tunable else Fmi2Variability.fixed
-                initial = Fmi2Initial.exact
-            elif v.kind == "input":
-                variability, initial = Fmi2Variability.continuous, None
-            else:
-                variability = Fmi2Variability.continuous if v.type == "real" else Fmi2Variability.discrete
-                initial = Fmi2Initial.calculated
-            var = classes[v.type](
-                v.name, causality=causality[v.kind], variability=variability, initial=initial,
-                description=v.description, getter=self._getter(v), setter=self._setter(v),
-            )
+            var = classes[v.type](v.name, **self._declaration(v, Fmi2Causality, Fmi2Variability, Fmi2Initial))
             if v.unit and v.unit not in self._units:
                 self._units.append(v.unit)
             var.edmsim_unit = v.unit
@@ -223,22 +226,9 @@ class Fmi3Adapter(_Adapter):
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,  # type: ignore[attr-defined]
                                        variability=Fmi3Variability.continuous, description="simulated time",
                                        unit="s"))
-        causality = {"parameter": Fmi3Causality.parameter, "input": Fmi3Causality.input,
-                     "output": Fmi3Causality.output}
         units = {"s"}
         for v in model.variables:
-            if v.kind == "parameter":
-                variability = Fmi3Variability.tunable if v.tunable else Fmi3Variability.fixed
-                initial = Fmi3Initial.exact
-            elif v.kind == "input":
-                variability, initial = Fmi3Variability.continuous, None
-            else:
-                variability = Fmi3Variability.continuous if v.type == "real" else Fmi3Variability.discrete
-                initial = Fmi3Initial.calculated
-            options: dict[str, Any] = {
-                "causality": causality[v.kind], "variability": variability, "initial": initial,
-                "description": v.description, "getter": self._getter(v), "setter": self._setter(v),
-            }
+            options = self._declaration(v, Fmi3Causality, Fmi3Variability, Fmi3Initial)
             if v.type == "real":
                 var = Float64(v.name, unit=v.unit or None, **options)
                 units.add(v.unit)

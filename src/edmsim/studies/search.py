@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,14 +17,10 @@ from edmsim.studies.sweep import Uniform, parse_parameter
 __all__ = ["Bound", "evolve", "generation_size", "is_tunable", "parameter_value", "parse_bound"]
 
 
-@dataclass(frozen=True)
-class Bound:
-    """A tuned parameter: dotted path and range (searched on a log scale if ``log``)."""
-
-    path: str
-    low: float
-    high: float
-    log: bool = False
+class Bound(Uniform):
+    """A tuned parameter: the sweep's range of the parameter at ``path``, checked as the
+    sweep's is, and searched on a log scale if ``log`` (the search starts uniform on its axis,
+    as the sweep samples the range)."""
 
     def to_search(self, value: float) -> float:
         """The parameter ``value`` on the search axis (its log10 for a log bound)."""
