@@ -25,8 +25,8 @@ from edmsim.errors import ParameterError
 from edmsim.parameters.info import block_doc, check_plausible, field_info, unknown_path
 
 __all__ = [
-    "SAMPLE_PERIOD", "ControllerParams", "FrictionLawParams", "GearLawParams", "NumberDoc", "choice", "controller_kind",
-    "number", "switch",
+    "SAMPLE_PERIOD", "ControllerParams", "FrictionLawParams", "GearLawParams", "NumberDoc", "assumed", "choice",
+    "controller_kind", "number", "switch",
 ]
 
 
@@ -37,6 +37,12 @@ class NumberDoc(TypedDict):
     meaning: str
     typical: tuple[float, float]
     source: str
+
+
+def assumed(doc: NumberDoc, path: str, meaning: str) -> NumberDoc:
+    """The documentation of a field that stands in for the value of the field at ``path``
+    (documented by ``doc``): its unit and typical range, its own ``meaning``, the source ``as path``."""
+    return NumberDoc(unit=doc["unit"], meaning=meaning, typical=doc["typical"], source=f"as {path}")
 
 
 def number(

@@ -49,6 +49,8 @@ from edmsim.components.controllers import pid
 from edmsim.components.controllers.common import controller_component
 from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME
 from edmsim.components.friction import FRICTION_LAWS
+from edmsim.components.friction.stribeck import BREAKAWAY_TORQUE, COULOMB_TORQUE, STRIBECK_VELOCITY, check_breakaway
+from edmsim.components.gear.common import HALF_WIDTH
 from edmsim.components.nonlinearities import (
     SAT_ABOVE,
     SAT_BELOW,
@@ -58,8 +60,7 @@ from edmsim.components.nonlinearities import (
     unit_saturation_margin,
     unit_saturation_region,
 )
-from edmsim.errors import ParameterError
-from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, controller_kind, number, switch
+from edmsim.parameters.block import SAMPLE_PERIOD, ControllerParams, assumed, controller_kind, number, switch
 
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
@@ -86,21 +87,18 @@ class CompensatedPIDParams(ControllerParams):
         default=True,
         meaning="Friction feed-forward uses the plant's friction block (else the controller's values)",
     )
-    coulomb_torque_nm: float = number(
-        ge=0, default=0.0, unit="N·m", typical=(1e-5, 0.05),
-        meaning="Coulomb torque the friction feed-forward assumes (without friction_from_model)",
-        source="as friction.coulomb_torque_nm",
-    )
-    breakaway_torque_nm: float = number(
-        ge=0, default=0.0, unit="N·m", typical=(1e-5, 0.08),
-        meaning="Breakaway torque the friction feed-forward assumes (without friction_from_model)",
-        source="as friction.breakaway_torque_nm",
-    )
-    stribeck_velocity_rad_s: float = number(
-        gt=0, default=1.0, unit="rad/s", typical=(0.01, 30.0),
-        meaning="Stribeck velocity the friction feed-forward assumes (without friction_from_model)",
-        source="as friction.stribeck_velocity_rad_s",
-    )
+    coulomb_torque_nm: float = number(ge=0, default=0.0, **assumed(
+        COULOMB_TORQUE, "friction.coulomb_torque_nm",
+        "Coulomb torque the friction feed-forward assumes (without friction_from_model)",
+    ))
+    breakaway_torque_nm: float = number(ge=0, default=0.0, **assumed(
+        BREAKAWAY_TORQUE, "friction.breakaway_torque_nm",
+        "Breakaway torque the friction feed-forward assumes (without friction_from_model)",
+    ))
+    stribeck_velocity_rad_s: float = number(gt=0, default=1.0, **assumed(
+        STRIBECK_VELOCITY, "friction.stribeck_velocity_rad_s",
+        "Stribeck velocity the friction feed-forward assumes (without friction_from_model)",
+    ))
     friction_speed_band_rad_s: float = number(
         gt=0, default=0.5, unit="rad/s", typical=(0.01, 10.0),
         meaning="Motor speed above which the feed-forward follows sgn(ω), below it the PID's direction",
@@ -131,11 +129,9 @@ class CompensatedPIDParams(ControllerParams):
         default=True,
         meaning="Backlash inverse uses the plant's backlash block (else the controller's half width)",
     )
-    backlash_half_width_rad: float = number(
-        ge=0, default=0.0, unit="rad", typical=(1e-4, 1e-2),
-        meaning="Backlash half width the inverse assumes (without backlash_from_model)",
-        source="as backlash.half_width_rad",
-    )
+    backlash_half_width_rad: float = number(ge=0, default=0.0, **assumed(
+        HALF_WIDTH, "backlash.half_width_rad", "Backlash half width the inverse assumes (without backlash_from_model)",
+    ))
     backlash_direction_band_m: float = number(
         gt=0, default=1e-6, unit="m", typical=(1e-8, 1e-4),
         meaning="Error over which the backlash inverse's direction sat(e / band) goes from 0 to ±1",
@@ -143,11 +139,7 @@ class CompensatedPIDParams(ControllerParams):
     )
 
     def _check(self) -> None:
-        if self.breakaway_torque_nm < self.coulomb_torque_nm:
-            raise ParameterError(
-                f"controller.breakaway_torque_nm = {self.breakaway_torque_nm!r} is not allowed: "
-                f"it must be >= controller.coulomb_torque_nm ({self.coulomb_torque_nm!r})."
-            )
+        check_breakaway(self.section, self.coulomb_torque_nm, self.breakaway_torque_nm)
 
 
 Params = CompensatedPIDParams

@@ -22,9 +22,9 @@ from edmsim.components.friction.stribeck import (
     ENABLED,
     STRIBECK_VELOCITY,
     StribeckMap,
+    check_breakaway,
     law_kind,
 )
-from edmsim.errors import ParameterError
 from edmsim.parameters.block import FrictionLawParams, number, switch
 
 __all__ = ["COMPONENT", "KIND", "FrictionParams", "Params", "body_friction", "steady_state"]
@@ -60,11 +60,8 @@ class FrictionParams(FrictionLawParams):
     stribeck_velocity_rad_s: float = number(gt=0, default=5.0, **STRIBECK_VELOCITY)
 
     def _check(self) -> None:
-        if self.stiction_enabled and self.breakaway_torque_nm < self.coulomb_torque_nm:
-            raise ParameterError(
-                f"friction.breakaway_torque_nm = {self.breakaway_torque_nm!r} is not allowed: "
-                f"it must be >= friction.coulomb_torque_nm ({self.coulomb_torque_nm!r})."
-            )
+        if self.stiction_enabled:  # without it the breakaway torque is not used (breakaway = Coulomb)
+            check_breakaway(self.section, self.coulomb_torque_nm, self.breakaway_torque_nm)
 
 
 Params = FrictionParams

@@ -31,10 +31,10 @@ from edmsim.components.friction.stribeck import (
     ENABLED,
     STRIBECK_VELOCITY,
     StribeckMap,
+    check_breakaway,
     law_kind,
     stribeck_torque_nm,
 )
-from edmsim.errors import ParameterError
 from edmsim.parameters.block import FrictionLawParams, number, switch
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -85,11 +85,7 @@ class LuGreParams(FrictionLawParams):
     )
 
     def _check(self) -> None:
-        if self.breakaway_torque_nm < self.coulomb_torque_nm:
-            raise ParameterError(
-                f"friction.breakaway_torque_nm = {self.breakaway_torque_nm!r} is not allowed: "
-                f"it must be >= friction.coulomb_torque_nm ({self.coulomb_torque_nm!r})."
-            )
+        check_breakaway(self.section, self.coulomb_torque_nm, self.breakaway_torque_nm)
 
 
 Params = LuGreParams

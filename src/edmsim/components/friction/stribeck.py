@@ -6,10 +6,11 @@ import math
 from typing import Any, NamedTuple
 
 from edmsim.compiler.jit import jit
+from edmsim.errors import ParameterError
 from edmsim.parameters.block import NumberDoc, choice
 
-__all__ = ["BREAKAWAY_TORQUE", "COULOMB_TORQUE", "ENABLED", "STRIBECK_VELOCITY", "StribeckMap", "law_kind",
-           "stribeck_torque_nm"]
+__all__ = ["BREAKAWAY_TORQUE", "COULOMB_TORQUE", "ENABLED", "STRIBECK_VELOCITY", "StribeckMap", "check_breakaway",
+           "law_kind", "stribeck_torque_nm"]
 
 _SERVO_MOTORS = "small PMDC servo motor catalogues (10 W to 1 kW, 12-48 V)"
 
@@ -42,6 +43,16 @@ def law_kind(kind: str) -> Any:
     return choice(choices=(kind,), default=kind, meaning="Shaft friction law, each with its own block of fields: "
                   "'karnopp' (eq. 3 with a stuck state, the default) or 'lugre' (Canudas de Wit et al. 1995, a "
                   "bristle state)")
+
+
+def check_breakaway(section: str, coulomb_torque_nm: float, breakaway_torque_nm: float) -> None:
+    """Refuse in one sentence a breakaway torque below the Coulomb torque of block ``section``:
+    the static friction is at least the kinetic (Armstrong-Hélouvry et al. 1994)."""
+    if breakaway_torque_nm < coulomb_torque_nm:
+        raise ParameterError(
+            f"{section}.breakaway_torque_nm = {breakaway_torque_nm!r} is not allowed: "
+            f"it must be >= {section}.coulomb_torque_nm ({coulomb_torque_nm!r})."
+        )
 
 
 class StribeckMap(NamedTuple):
