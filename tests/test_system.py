@@ -196,6 +196,18 @@ def test_slot_constants_follow_the_declaration_by_name() -> None:
         slots(states, "c_m")
 
 
+@pytest.mark.parametrize("what", ["signal", "state", "parameter", "mode", "guard"])
+def test_an_unknown_name_is_refused_naming_what_it_is_and_the_choices(what: str) -> None:
+    system = system_for("servo")
+    index = {"signal": system.signal_index, "state": system.state_index, "parameter": system.param_index,
+             "mode": system.mode_index, "guard": system.guard_index}[what]
+    names = {"signal": system.signal_names, "state": system.state_names, "parameter": system.param_names,
+             "mode": system.mode_names, "guard": tuple(g.name for g in system.guard_list)}[what]
+    assert [index(name) for name in names] == list(range(len(names)))
+    with pytest.raises(KeyError, match=re.escape(f"no {what} 'nothing_m'; available: {', '.join(names)}")):
+        index("nothing_m")
+
+
 def _part(name: str, inputs: tuple[str, ...] = (), outputs: tuple[str, ...] = (), feed: bool = True) -> Component:
     return Component(
         name=name, module="tests._none", description=name, inputs=tuple(Input(i) for i in inputs),
