@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
@@ -20,15 +19,31 @@ def short_servo() -> edmsim.SystemParams:
     return edmsim.lee2016().with_values({"experiment.servo_duration_s": 0.02, "solver.output_interval_s": 1e-4})
 
 
+# signals that each read one state alone (a row then interpolates only those states and skips the
+# recording of the whole row), and a choice with one that needs the whole row
+CHOICES = [
+    ("servo", ["motor_speed_rad_s", "electrode_position_m"]),
+    ("servo", ["electrode_velocity_m_s", "current_a", "magnetic_energy_j", "potential_energy_j", "impact_loss_j"]),
+    ("servo", ["electrode_position_m", "kinetic_energy_j"]),
+    ("edm", ["electrode_position_m", "workpiece_position_m", "electrode_wear_m"]),
+    ("edm", ["gap_m", "electrode_wear_m"]),
+]
+
+
+@pytest.mark.parametrize(("experiment", "signals"), CHOICES)
 def test_a_chosen_signal_is_recorded_to_the_bit_as_in_a_run_that_records_everything(
-    short_servo: edmsim.SystemParams,
+    experiment: str, signals: list[str],
 ) -> None:
-    everything = edmsim.simulate(short_servo, "servo")
-    chosen = edmsim.simulate(short_servo, "servo", signals=["motor_speed_rad_s", "electrode_position_m"])
-    assert list(chosen.signals) == ["time_s", "motor_speed_rad_s", "electrode_position_m"]
+    """Over runs that stick, slide, hit the backlash flanks and the workpiece (the preset's
+    servo and 20 ms of machining), with rows inside steps that end at a located switch."""
+    params = edmsim.lee2016().with_values({"experiment.edm_duration_s": 0.02})
+    everything = edmsim.simulate(params, experiment)
+    chosen = edmsim.simulate(params, experiment, signals=signals)
+    assert list(chosen.signals) == ["time_s", *signals]
     for name in chosen.signals:
-        assert np.array_equal(chosen[name], everything[name]), name
+        assert chosen[name].tobytes() == everything[name].tobytes(), name
     assert chosen.stats == everything.stats
+    assert chosen.stats["events"] > 0
 
 
 def test_the_signals_are_contiguous_views_of_one_column_major_array(short_servo: edmsim.SystemParams) -> None:

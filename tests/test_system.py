@@ -6,6 +6,7 @@ system that has nothing to do with EDM to its analytic answer."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import re
 import subprocess
@@ -144,6 +145,31 @@ def test_the_system_functions_fill_every_slot(experiment: str) -> None:
     system.module.guards(0.03, x, mode, mem, p, g)
     system.module.record(0.03, x, mode, mem, p, out, 0)
     assert np.all(np.isfinite(dx)) and np.all(np.isfinite(g)) and np.all(np.isfinite(out))
+
+
+@pytest.mark.parametrize("experiment", list(EXPERIMENTS))
+def test_a_signal_of_one_state_reads_that_state_alone_as_the_recording_does_in_every_mode(experiment: str) -> None:
+    """``state_signal`` gives each column of ``STATE_SIGNAL`` from a state vector that is NaN
+    but for that column's state, to the bit as ``record`` writes it from the whole state, in
+    every combination of the modes (a signal that is its state in some modes only, as the gap
+    is, fails here)."""
+    system, x, mode, mem, p = _state_in_motion(experiment)
+    mod = system.module
+    columns = [k for k in range(system.n_signals) if mod.STATE_SIGNAL[k]]
+    assert "electrode_position_m" in [system.signal_names[k] for k in columns]
+    modes = [(system.mode_index(m.name), len(m.values)) for c in system.components for m in c.modes]
+    row = np.empty((1, system.n_signals))
+    for values in itertools.product(*(range(n) for _, n in modes)):
+        for (slot, _), v in zip(modes, values, strict=True):
+            mode[slot] = v
+        mod.record(0.03, x, mode, mem, p, row, 0)
+        for k in columns:
+            alone = np.full(system.n_states, np.nan)
+            j = mod.SIGNAL_STATE[k]
+            if j >= 0:
+                alone[j] = x[j]
+            value = mod.state_signal(k, 0.03, alone, p)
+            assert np.float64(value).tobytes() == row[0, k].tobytes(), (system.signal_names[k], values)
 
 
 SMOOTH_CASES = [

@@ -19,11 +19,14 @@ then its inputs as scalars in declaration order, then an output array where it h
 ``start(x, p, *inputs)``                               the initial state (default: zeros)
 ``initialise(t, x, m, c, p, *inputs)``                 modes and memory at the start
 ``record(t, x, m, c, p, *inputs, row)``                the recorded signals, into ``row``
+``state_signal(k, x, p) -> float``                     signal k, one that declares its ``state``,
+                                                       from that state alone, as ``record`` writes it
 =====================================================  ============================================
 
 Only the functions a declaration implies are required (``derivatives`` with states,
 ``guards`` and ``transition`` with guards, ``sample`` with a time event, ``record`` with
-signals, ``outputs`` with output wires); ``start`` and ``initialise`` are optional.
+signals, ``state_signal`` with a signal that declares its ``state``, ``outputs`` with output
+wires); ``start`` and ``initialise`` are optional.
 """
 
 from __future__ import annotations
@@ -76,10 +79,15 @@ class Guard:
 
 @dataclass(frozen=True)
 class Signal:
-    """A recorded output signal: SI name with its unit, and what it is."""
+    """A recorded output signal: SI name with its unit, and what it is. ``state``: the one
+    state of its component that it reads, in every mode, with the parameters and nothing
+    else (no mode, memory, input or other state; empty if it reads more), so that a run
+    recording only such signals interpolates only their states and skips ``record`` for
+    the component's ``state_signal``."""
 
     name: str
     description: str
+    state: str = ""
 
 
 @dataclass(frozen=True)
@@ -124,6 +132,11 @@ class Component:
         ):
             if len(set(names)) != len(names):
                 raise ValueError(f"component {self.name!r}: its {kind} repeat a name: {list(names)}.")
+        states = [s.name for s in self.states]
+        stray = next((s for s in self.signals if s.state and s.state not in states), None)
+        if stray is not None:
+            raise ValueError(f"component {self.name!r}: signal {stray.name!r} reads state {stray.state!r}, "
+                             f"which is not among its states {states}.")
         if self.time_event and (not self.memory or self.memory[0] != "next_event_s"):
             raise ValueError(f"component {self.name!r}: a time event keeps its time in memory slot 0, 'next_event_s'.")
 
@@ -145,7 +158,15 @@ class Component:
             needed.append("sample")
         if self.signals:
             needed.append("record")
+        if any(s.state for s in self.signals):
+            needed.append("state_signal")
         return tuple(needed)
+
+    def signal_states(self) -> tuple[int, ...]:
+        """The slot, among the component's states, of the state each signal reads alone (-1
+        where it reads more): what ``state_signal`` copies for a signal that is its state."""
+        states = [s.name for s in self.states]
+        return tuple(states.index(s.state) if s.state else -1 for s in self.signals)
 
     def packed(self, params: SystemParams) -> list[float]:
         """The component's parameter slots for ``params``: the values its ``pack`` gives by

@@ -125,21 +125,22 @@ G_FRICTION, G_BACKLASH_POS, G_BACKLASH_NEG, G_CONTACT, G_STOP, G_GUIDE = slots(
 )
 
 SIGNALS = (
-    Signal("current_a", "armature current"),
-    Signal("motor_speed_rad_s", "motor speed"),
-    Signal("motor_angle_rad", "motor angle"),
-    Signal("screw_speed_rad_s", "lead-screw speed"),
-    Signal("electrode_position_m", "electrode position z"),
-    Signal("electrode_velocity_m_s", "electrode velocity dz/dt"),
-    Signal("electrical_energy_j", "electrical input energy"),
-    Signal("copper_loss_j", "copper loss"),
-    Signal("friction_loss_j", "friction loss"),
-    Signal("contact_loss_j", "backlash contact loss"),
-    Signal("impact_loss_j", "energy lost at velocity resets"),
+    Signal("current_a", "armature current", state="current_a"),
+    Signal("motor_speed_rad_s", "motor speed", state="motor_speed_rad_s"),
+    Signal("motor_angle_rad", "motor angle", state="motor_angle_rad"),
+    Signal("screw_speed_rad_s", "lead-screw speed", state="screw_speed_rad_s"),
+    Signal("electrode_position_m", "electrode position z", state="screw_angle_rad"),
+    Signal("electrode_velocity_m_s", "electrode velocity dz/dt", state="screw_speed_rad_s"),
+    Signal("electrical_energy_j", "electrical input energy", state="electrical_energy_j"),
+    Signal("copper_loss_j", "copper loss", state="copper_loss_j"),
+    Signal("friction_loss_j", "friction loss", state="friction_loss_j"),
+    Signal("contact_loss_j", "backlash contact loss", state="contact_loss_j"),
+    Signal("impact_loss_j", "energy lost at velocity resets", state="impact_loss_j"),
     Signal("kinetic_energy_j", "kinetic energy"),
-    Signal("magnetic_energy_j", "magnetic energy"),
+    Signal("magnetic_energy_j", "magnetic energy", state="current_a"),
     Signal("elastic_energy_j", "elastic energy in the gear contact"),
-    Signal("potential_energy_j", "potential energy of the ram's weight, from the start"),
+    Signal("potential_energy_j", "potential energy of the ram's weight, from the start",
+           state="screw_angle_rad"),
     Signal("friction_mode", "0 free, 1 sliding +, 2 sliding -, 3 stuck"),
     Signal("backlash_mode", "0 rigid, 1 gap, 2 contact +, 3 contact -, 4 unloaded +, 5 unloaded -"),
     Signal("stop_mode", "0 no workpiece, 1 gap open, 2 on the workpiece"),
@@ -199,6 +200,7 @@ COMPONENT = Component(
              "backlash_deflection_rad"),
     signals=SIGNALS,
 )
+SIGNAL_STATES = COMPONENT.signal_states()
 
 
 # --- physics ---------------------------------------------------------------------------------
@@ -206,6 +208,24 @@ COMPONENT = Component(
 def electrode_position(x, p):
     """Electrode position ``z = z0 - (p / 2 pi) theta_screw`` (positive rotation feeds down)."""
     return p[Z0] - p[R] * x[THS]
+
+
+@jit
+def electrode_velocity(x, p):
+    """Electrode velocity ``dz/dt = -(p / 2 pi) omega_screw``."""
+    return -p[R] * x[WS]
+
+
+@jit
+def magnetic_energy(x, p):
+    """Energy in the armature inductance, ``L_a i^2 / 2``."""
+    return 0.5 * p[LA] * x[I] ** 2
+
+
+@jit
+def potential_energy(x, p):
+    """Potential energy of the ram's weight from the start, ``-T_g theta_screw`` (its torque at the screw)."""
+    return -p[TG] * x[THS]
 
 
 @jit
@@ -322,7 +342,7 @@ def outputs(t, x, m, c, p):
     """Electrode position and velocity; 1.0 while the electrode is on the workpiece; motor
     speed; the gear's deflection ``theta_m / n - theta_s`` (the motor's lead over the screw)."""
     phi = 0.0 if m[M_BACKLASH] == BL_RIGID else x[THM] / p[N] - x[THS]
-    return electrode_position(x, p), -p[R] * x[WS], 1.0 if m[M_STOP] == ST_BLOCKED else 0.0, x[WM], phi
+    return electrode_position(x, p), electrode_velocity(x, p), 1.0 if m[M_STOP] == ST_BLOCKED else 0.0, x[WM], phi
 
 
 @inline
@@ -562,23 +582,38 @@ def record(t, x, m, c, p, v, w, t_law, row):
     row[S_THM] = x[THM]
     row[S_WS] = x[WS]
     row[S_Z] = electrode_position(x, p)
-    row[S_VZ] = -p[R] * x[WS]
+    row[S_VZ] = electrode_velocity(x, p)
     row[S_EIN] = x[EIN]
     row[S_ECU] = x[ECU]
     row[S_EFR] = x[EFR]
     row[S_ECT] = x[ECT]
     row[S_EIMP] = x[EIMP]
     row[S_EKIN] = kinetic_energy(x, m, p)
-    row[S_EMAG] = 0.5 * p[LA] * x[I] ** 2
+    row[S_EMAG] = magnetic_energy(x, p)
     eel = 0.0
     if overlapped(m):
         defl = abs(x[THM] / p[N] - x[THS]) - p[BL_B]
         if defl > 0.0:
             eel = 0.5 * p[BL_K] * defl * defl
     row[S_EEL] = eel
-    row[S_EPOT] = -p[TG] * x[THS]
+    row[S_EPOT] = potential_energy(x, p)
     row[S_FMODE] = m[M_FRICTION]
     row[S_BMODE] = m[M_BACKLASH]
     row[S_SMODE] = m[M_STOP]
     row[S_GMODE] = m[M_GUIDE]
     row[S_SHORT] = c[C_BLOCKED] + (t - c[C_SINCE] if m[M_STOP] == ST_BLOCKED else 0.0)
+
+
+@inline
+def state_signal(k, x, p):
+    """Signal ``k`` of :data:`SIGNALS`, one that declares its ``state``, from that state of
+    ``x`` alone: what :func:`record` writes, in every mode."""
+    if k == S_Z:
+        return electrode_position(x, p)
+    if k == S_VZ:
+        return electrode_velocity(x, p)
+    if k == S_EMAG:
+        return magnetic_energy(x, p)
+    if k == S_EPOT:
+        return potential_energy(x, p)
+    return x[SIGNAL_STATES[k]]  # the state itself

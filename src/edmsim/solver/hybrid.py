@@ -35,8 +35,8 @@ from edmsim.solver.status import (
 
 # <model>
 from edmsim.solver.model import (
-    GUARD_KINK, N_GUARDS, N_MEMORY, N_MODES, N_QUADRATURES, N_SIGNALS, N_STATES, QUADRATURE, guards, initialise,
-    next_event_s, record, rhs, rhs_guards, sample, transition,
+    GUARD_KINK, N_GUARDS, N_MEMORY, N_MODES, N_QUADRATURES, N_SIGNALS, N_STATES, QUADRATURE, SIGNAL_STATE,
+    STATE_SIGNAL, guards, initialise, next_event_s, record, rhs, rhs_guards, sample, state_signal, transition,
 )
 # </model>
 
@@ -95,6 +95,13 @@ JAC_DELTA = 1.5e-8  # relative forward-difference increment of the Jacobian, abo
 # estimated from the last two stages of an accepted Dormand-Prince step, near its stability limit (3.3)
 # STIFF_STEPS times (CALM_STEPS steps below it start the count again)
 STIFF_H_LAMBDA, STIFF_STEPS, CALM_STEPS, STIFF_GRACE = 3.25, 15, 6, 5
+# the step-size factor 0.9 err^(-1/(q+1)) is clamped to [FACTOR_MIN, FACTOR_MAX_*]; beyond these mean squares of
+# the error a clamp decides it (with a margin far above pow's rounding), so pow is not called there
+FACTOR_MIN, FACTOR_MAX_RODAS, FACTOR_MAX_DP = 0.2, 6.0, 5.0
+SQ_RODAS_AT_MAX = 2.2e-7  # Rodas4 (q = 3): 0.9 sq^(-1/8) reaches 6 at sq = 2.6e-7
+SQ_RODAS_AT_MIN = 2e5  # 0.9 sq^(-1/8) falls to 0.2 at sq = 1.7e5
+SQ_DP_AT_MAX = 3e-8  # Dormand-Prince (q = 4): 0.9 sq^(-1/10) reaches 5 at sq = 3.6e-8
+SQ_DP_AT_MIN = 4e6  # 0.9 sq^(-1/10) falls to 0.2 at sq = 3.4e6
 
 # rows of the integrator's scratch ``work`` (N_WORK, N_STATES)
 H_ROW = 12  # slot 0 carries the step size between calls
@@ -342,11 +349,17 @@ def _trial(stiff, t, h, mode, mem, p, work, g1):
 
 
 @inline
+def _dense_state(y0, y1, q2, q3, q4, s, j):
+    """State ``j`` of the step's dense output at fraction ``s`` in [0, 1] (quartic for
+    Dormand-Prince, cubic for Rodas4, whose ``q4`` is zero)."""
+    return y0[j] + s * (y1[j] - y0[j] + (s - 1.0) * (q2[j] + s * (q3[j] + (s - 1.0) * q4[j])))
+
+
+@inline
 def _dense(y0, y1, q2, q3, q4, s, out):
-    """The step's dense output at fraction ``s`` in [0, 1] (quartic for Dormand-Prince,
-    cubic for Rodas4, whose ``q4`` is zero)."""
+    """The step's dense output at fraction ``s`` in [0, 1]: every state into ``out``."""
     for j in range(N_STATES):
-        out[j] = y0[j] + s * (y1[j] - y0[j] + (s - 1.0) * (q2[j] + s * (q3[j] + (s - 1.0) * q4[j])))
+        out[j] = _dense_state(y0, y1, q2, q3, q4, s, j)
 
 
 @jit
@@ -538,12 +551,33 @@ def integrate(p, x0, t_end, dt_out, rtol, atol, max_step, max_steps, method, out
 
 
 @inline
+def needs_record(sel):
+    """False if every signal of ``sel`` is one of ``STATE_SIGNAL`` (read from one state alone),
+    so that a row interpolates only their states and skips :func:`record`."""
+    for c in range(sel.shape[0]):  # noqa: SIM110 - a loop that numba compiles, not a generator
+        if STATE_SIGNAL[sel[c]] == 0:
+            return True
+    return False
+
+
+@inline
 def emit(t, x, mode, mem, p, sig, sel, out, col):
-    """The signals ``sel`` at ``t`` into column ``col`` of ``out`` (a row per signal):
-    :func:`record` into the scratch row ``sig`` (1, N_SIGNALS), then the selected columns."""
-    record(t, x, mode, mem, p, sig, 0)
-    for c in range(sel.shape[0]):
-        out[c, col] = sig[0, sel[c]]
+    """The signals ``sel`` at ``t`` into column ``col`` of ``out`` (a row per signal)."""
+    _emit(t, x, mode, mem, p, sig, sel, needs_record(sel), out, col)
+
+
+@inline
+def _emit(t, x, mode, mem, p, sig, sel, whole, out, col):
+    """:func:`emit` given ``whole = needs_record(sel)``: :func:`record` into the scratch row
+    ``sig`` (1, N_SIGNALS), then the selected columns; else each signal from its one state
+    (:func:`state_signal`), which reads no other slot of ``x``."""
+    if whole:
+        record(t, x, mode, mem, p, sig, 0)
+        for c in range(sel.shape[0]):
+            out[c, col] = sig[0, sel[c]]
+    else:
+        for c in range(sel.shape[0]):
+            out[c, col] = state_signal(sel[c], t, x, p)
 
 
 @jit
@@ -585,6 +619,7 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
     cost_ratio = (ns - N_QUADRATURES + 8.0) / 6.0  # right-hand sides of a Rodas4 step (Jacobian included) per
     # Dormand-Prince step
     budget_spent = False
+    whole = needs_record(sel)
     status = STATUS_OK
     while t < t_end * (1.0 - 1e-14):
         if stats[ST_STEPS] + stats[ST_REJECTED] >= max_steps:
@@ -622,9 +657,11 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
         # step-size controller h_new = h * 0.9 * err^(-1/(q+1)), err = sqrt(sq), q = 4 (Dormand-Prince), 3 (Rodas4)
         # (where a clamp decides the factor, with a margin far above pow's rounding, pow is not called)
         if stiff:
-            factor = 6.0 if sq <= 2.2e-7 else (0.2 if sq >= 2e5 else min(6.0, max(0.2, 0.9 * sq**-0.125)))
+            factor = FACTOR_MAX_RODAS if sq <= SQ_RODAS_AT_MAX else (
+                FACTOR_MIN if sq >= SQ_RODAS_AT_MIN else min(FACTOR_MAX_RODAS, max(FACTOR_MIN, 0.9 * sq**-0.125)))
         else:
-            factor = 5.0 if sq <= 3e-8 else (0.2 if sq >= 4e6 else min(5.0, max(0.2, 0.9 * sq**-0.1)))
+            factor = FACTOR_MAX_DP if sq <= SQ_DP_AT_MAX else (
+                FACTOR_MIN if sq >= SQ_DP_AT_MIN else min(FACTOR_MAX_DP, max(FACTOR_MIN, 0.9 * sq**-0.1)))
         if sq > 1.0:
             stats[ST_REJECTED] += 1
             h *= factor
@@ -666,9 +703,15 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
         # outputs inside (t, t_new]
         while j_out < n_out and (k_first + j_out) * dt_out <= t_new * (1.0 + 1e-13):
             tk = (k_first + j_out) * dt_out
-            s = (tk - t) / h_done if h_done > 0.0 else 1.0
-            _dense(y, y1, q2, q3, q4, min(max(s, 0.0), 1.0), yi)
-            emit(tk, yi, mode, mem, p, sig, sel, out, col0 + j_out)
+            s = min(max((tk - t) / h_done if h_done > 0.0 else 1.0, 0.0), 1.0)
+            if whole:
+                _dense(y, y1, q2, q3, q4, s, yi)
+            else:  # only the states that the signals read
+                for c in range(sel.shape[0]):
+                    j = SIGNAL_STATE[sel[c]]
+                    if j >= 0:
+                        yi[j] = _dense_state(y, y1, q2, q3, q4, s, j)
+            _emit(tk, yi, mode, mem, p, sig, sel, whole, out, col0 + j_out)
             j_out += 1
         for j in range(ns):
             y[j] = y1[j]
@@ -730,7 +773,7 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
     work[H_ROW, 0] = h
     if status == STATUS_OK and not budget_spent:
         while j_out < n_out:  # rounding at the very end: the final state
-            emit((k_first + j_out) * dt_out, y, mode, mem, p, sig, sel, out, col0 + j_out)
+            _emit((k_first + j_out) * dt_out, y, mode, mem, p, sig, sel, whole, out, col0 + j_out)
             j_out += 1
     elif status != STATUS_OK:
         _fill_nan(out, col0 + j_out, col0 + n_out)

@@ -27,6 +27,11 @@ GUARD_KINK: tuple[int, ...] = (0,)
 QUADRATURE: tuple[int, ...] = (0,)
 N_QUADRATURES = 0
 """1 for each state that no derivative reads (:class:`~edmsim.components.base.State`), and their number."""
+STATE_SIGNAL: tuple[int, ...] = (1,)
+"""1 for each signal column that :func:`state_signal` gives: ``time_s``, and each signal that reads one state
+alone (:class:`~edmsim.components.base.Signal`)."""
+SIGNAL_STATE: tuple[int, ...] = (-1,)
+"""The state slot that each signal column of :data:`STATE_SIGNAL` reads (-1: none, as ``time_s``)."""
 
 
 def _interface(*args: Any) -> Any:
@@ -73,3 +78,9 @@ def initialise(t: float, x: Any, mode: Any, mem: Any, p: Any) -> None:
 def record(t: float, x: Any, mode: Any, mem: Any, p: Any, out: Any, row: int) -> None:
     """Output row ``row`` of ``out`` (time first, then every component's signals)."""
     _interface()
+
+
+def state_signal(k: int, t: float, x: Any, p: Any) -> float:
+    """Signal column ``k``, one of :data:`STATE_SIGNAL`, at ``t`` from the state ``x``: what :func:`record`
+    writes there, read from the state ``SIGNAL_STATE[k]`` alone (the other slots of ``x`` may hold anything)."""
+    return _interface()

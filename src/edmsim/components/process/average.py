@@ -41,11 +41,11 @@ STATES = (
 )
 W, ELL = slots(STATES, "workpiece_position_m", "electrode_wear_m")
 SIGNALS = (
-    Signal("workpiece_position_m", "workpiece surface position w"),
+    Signal("workpiece_position_m", "workpiece surface position w", state="workpiece_position_m"),
     Signal("gap_m", "gap between the worn electrode tip and the workpiece, z + wear - w"),
     Signal("ignition_delay_s", "ignition delay t_d"),
     Signal("gap_voltage_v", "average gap voltage V_g"),
-    Signal("electrode_wear_m", "electrode length worn off the tip"),
+    Signal("electrode_wear_m", "electrode length worn off the tip", state="electrode_wear_m"),
 )
 S_W, S_GAP, S_TD, S_VG, S_WEAR = slots(SIGNALS, *(s.name for s in SIGNALS))
 
@@ -89,6 +89,7 @@ COMPONENT = Component(
     outputs=("stop_position_m", "ignition_delay_s", "gap_voltage_v"),
     signals=SIGNALS,
 )
+SIGNAL_STATES = COMPONENT.signal_states()
 
 
 @jit
@@ -131,3 +132,10 @@ def record(t, x, m, c, p, z, on_workpiece, td, row):
     row[S_TD] = td
     row[S_VG] = vg
     row[S_WEAR] = x[ELL]
+
+
+@inline
+def state_signal(k, x, p):
+    """Signal ``k`` of :data:`SIGNALS`, one that declares its ``state`` (the surface, the
+    wear): that state of ``x``, as :func:`record` writes it."""
+    return x[SIGNAL_STATES[k]]
