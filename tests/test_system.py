@@ -148,11 +148,10 @@ def test_the_system_functions_fill_every_slot(experiment: str) -> None:
 
 
 @pytest.mark.parametrize("experiment", list(EXPERIMENTS))
-def test_a_signal_of_one_state_reads_that_state_alone_as_the_recording_does_in_every_mode(experiment: str) -> None:
-    """``state_signal`` gives each column of ``STATE_SIGNAL`` from a state vector that is NaN
-    but for that column's state, to the bit as ``record`` writes it from the whole state, in
-    every combination of the modes (a signal that is its state in some modes only, as the gap
-    is, fails here)."""
+def test_a_signal_of_one_state_is_what_the_recording_writes_in_every_mode(experiment: str) -> None:
+    """``state_signal`` gives each column of ``STATE_SIGNAL`` from the value of its one state,
+    to the bit as ``record`` writes it from the whole state, in every combination of the
+    modes (a signal that is its state in some modes only, as the gap is, fails here)."""
     system, x, mode, mem, p = _state_in_motion(experiment)
     mod = system.module
     columns = [k for k in range(system.n_signals) if mod.STATE_SIGNAL[k]]
@@ -164,11 +163,8 @@ def test_a_signal_of_one_state_reads_that_state_alone_as_the_recording_does_in_e
             mode[slot] = v
         mod.record(0.03, x, mode, mem, p, row, 0)
         for k in columns:
-            alone = np.full(system.n_states, np.nan)
             j = mod.SIGNAL_STATE[k]
-            if j >= 0:
-                alone[j] = x[j]
-            value = mod.state_signal(k, 0.03, alone, p)
+            value = mod.state_signal(k, 0.03 if j < 0 else x[j], p)
             assert np.float64(value).tobytes() == row[0, k].tobytes(), (system.signal_names[k], values)
 
 

@@ -19,8 +19,8 @@ then its inputs as scalars in declaration order, then an output array where it h
 ``start(x, p, *inputs)``                               the initial state (default: zeros)
 ``initialise(t, x, m, c, p, *inputs)``                 modes and memory at the start
 ``record(t, x, m, c, p, *inputs, row)``                the recorded signals, into ``row``
-``state_signal(k, x, p) -> float``                     signal k, one that declares its ``state``,
-                                                       from that state alone, as ``record`` writes it
+``state_signal(k, v, p) -> float``                     signal k, one that declares its ``state``,
+                                                       from that state's value v, as ``record`` does
 =====================================================  ============================================
 
 Only the functions a declaration implies are required (``derivatives`` with states,
@@ -164,7 +164,7 @@ class Component:
 
     def signal_states(self) -> tuple[int, ...]:
         """The slot, among the component's states, of the state each signal reads alone (-1
-        where it reads more): what ``state_signal`` copies for a signal that is its state."""
+        where it reads more)."""
         states = [s.name for s in self.states]
         return tuple(states.index(s.state) if s.state else -1 for s in self.signals)
 

@@ -200,32 +200,37 @@ COMPONENT = Component(
              "backlash_deflection_rad"),
     signals=SIGNALS,
 )
-SIGNAL_STATES = COMPONENT.signal_states()
 
 
 # --- physics ---------------------------------------------------------------------------------
 @jit
 def electrode_position(x, p):
     """Electrode position ``z = z0 - (p / 2 pi) theta_screw`` (positive rotation feeds down)."""
-    return p[Z0] - p[R] * x[THS]
+    return position_at(x[THS], p)
+
+
+@inline
+def position_at(theta_screw, p):
+    """The electrode position at the screw angle ``theta_screw``: ``z0 - (p / 2 pi) theta_screw``."""
+    return p[Z0] - p[R] * theta_screw
 
 
 @jit
-def electrode_velocity(x, p):
+def electrode_velocity(omega_screw, p):
     """Electrode velocity ``dz/dt = -(p / 2 pi) omega_screw``."""
-    return -p[R] * x[WS]
+    return -p[R] * omega_screw
 
 
 @jit
-def magnetic_energy(x, p):
+def magnetic_energy(current, p):
     """Energy in the armature inductance, ``L_a i^2 / 2``."""
-    return 0.5 * p[LA] * x[I] ** 2
+    return 0.5 * p[LA] * current**2
 
 
 @jit
-def potential_energy(x, p):
+def potential_energy(theta_screw, p):
     """Potential energy of the ram's weight from the start, ``-T_g theta_screw`` (its torque at the screw)."""
-    return -p[TG] * x[THS]
+    return -p[TG] * theta_screw
 
 
 @jit
@@ -342,7 +347,7 @@ def outputs(t, x, m, c, p):
     """Electrode position and velocity; 1.0 while the electrode is on the workpiece; motor
     speed; the gear's deflection ``theta_m / n - theta_s`` (the motor's lead over the screw)."""
     phi = 0.0 if m[M_BACKLASH] == BL_RIGID else x[THM] / p[N] - x[THS]
-    return electrode_position(x, p), electrode_velocity(x, p), 1.0 if m[M_STOP] == ST_BLOCKED else 0.0, x[WM], phi
+    return electrode_position(x, p), electrode_velocity(x[WS], p), 1.0 if m[M_STOP] == ST_BLOCKED else 0.0, x[WM], phi
 
 
 @inline
@@ -582,21 +587,21 @@ def record(t, x, m, c, p, v, w, t_law, row):
     row[S_THM] = x[THM]
     row[S_WS] = x[WS]
     row[S_Z] = electrode_position(x, p)
-    row[S_VZ] = electrode_velocity(x, p)
+    row[S_VZ] = electrode_velocity(x[WS], p)
     row[S_EIN] = x[EIN]
     row[S_ECU] = x[ECU]
     row[S_EFR] = x[EFR]
     row[S_ECT] = x[ECT]
     row[S_EIMP] = x[EIMP]
     row[S_EKIN] = kinetic_energy(x, m, p)
-    row[S_EMAG] = magnetic_energy(x, p)
+    row[S_EMAG] = magnetic_energy(x[I], p)
     eel = 0.0
     if overlapped(m):
         defl = abs(x[THM] / p[N] - x[THS]) - p[BL_B]
         if defl > 0.0:
             eel = 0.5 * p[BL_K] * defl * defl
     row[S_EEL] = eel
-    row[S_EPOT] = potential_energy(x, p)
+    row[S_EPOT] = potential_energy(x[THS], p)
     row[S_FMODE] = m[M_FRICTION]
     row[S_BMODE] = m[M_BACKLASH]
     row[S_SMODE] = m[M_STOP]
@@ -605,15 +610,15 @@ def record(t, x, m, c, p, v, w, t_law, row):
 
 
 @inline
-def state_signal(k, x, p):
-    """Signal ``k`` of :data:`SIGNALS`, one that declares its ``state``, from that state of
-    ``x`` alone: what :func:`record` writes, in every mode."""
+def state_signal(k, v, p):
+    """Signal ``k`` of :data:`SIGNALS`, one that declares its ``state``, from the value ``v``
+    of that state: what :func:`record` writes, in every mode."""
     if k == S_Z:
-        return electrode_position(x, p)
+        return position_at(v, p)
     if k == S_VZ:
-        return electrode_velocity(x, p)
+        return electrode_velocity(v, p)
     if k == S_EMAG:
-        return magnetic_energy(x, p)
+        return magnetic_energy(v, p)
     if k == S_EPOT:
-        return potential_energy(x, p)
-    return x[SIGNAL_STATES[k]]  # the state itself
+        return potential_energy(v, p)
+    return v  # the state itself

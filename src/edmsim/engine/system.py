@@ -407,14 +407,14 @@ def _generate(system: System) -> str:
         if c.signals:
             a, b = system.slices[c.name].signals
             L.append(f"    {alias[c.name]}.record({head(c)}{inputs(c)}, out[row, {a}:{b}])")
-    L += ["", "", "@inline", "def state_signal(k, t, x, p):",
-          '    """Signal column k, one of STATE_SIGNAL, from the state SIGNAL_STATE[k] of x alone."""',
-          "    if k == 0:", "        return t"]
+    L += ["", "", "@inline", "def state_signal(k, v, p):",
+          '    """Signal column k, one of STATE_SIGNAL, from the value v of the state SIGNAL_STATE[k] (time: t)."""',
+          "    if k == 0:", "        return v"]
     for c in comps:
         if any(s.state for s in c.signals):
             a, b = system.slices[c.name].signals
             L.append(f"    if k < {b}:")
-            L.append(f"        return {alias[c.name]}.state_signal(k - {a}, {sl(c, 'x', 'x')}, {sl(c, 'p', 'p')})")
+            L.append(f"        return {alias[c.name]}.state_signal(k - {a}, v, {sl(c, 'p', 'p')})")
     L.append("    return math.nan  # not reached: STATE_SIGNAL[k] is 0")
     return "\n".join(L) + "\n"
 

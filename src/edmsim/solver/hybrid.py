@@ -349,17 +349,46 @@ def _trial(stiff, t, h, mode, mem, p, work, g1):
 
 
 @inline
-def _dense_state(y0, y1, q2, q3, q4, s, j):
-    """State ``j`` of the step's dense output at fraction ``s`` in [0, 1] (quartic for
-    Dormand-Prince, cubic for Rodas4, whose ``q4`` is zero)."""
-    return y0[j] + s * (y1[j] - y0[j] + (s - 1.0) * (q2[j] + s * (q3[j] + (s - 1.0) * q4[j])))
+def _dense_value(y0, y1, q2, q3, q4, s):
+    """One state of the step's dense output at fraction ``s`` in [0, 1] (quartic for
+    Dormand-Prince, cubic for Rodas4, whose ``q4`` is zero), from its coefficients."""
+    return y0 + s * (y1 - y0 + (s - 1.0) * (q2 + s * (q3 + (s - 1.0) * q4)))
 
 
 @inline
 def _dense(y0, y1, q2, q3, q4, s, out):
     """The step's dense output at fraction ``s`` in [0, 1]: every state into ``out``."""
     for j in range(N_STATES):
-        out[j] = _dense_state(y0, y1, q2, q3, q4, s, j)
+        out[j] = _dense_value(y0[j], y1[j], q2[j], q3[j], q4[j], s)
+
+
+@inline
+def _fraction(tk, t, h):
+    """The fraction of the step of ``h`` from ``t`` at which ``tk`` lies, in [0, 1] (1 for a step of no length)."""
+    return min(max((tk - t) / h if h > 0.0 else 1.0, 0.0), 1.0)
+
+
+@inline
+def _state_rows(k, t, h, work, p, k_first, dt_out, first, stop, row, col0):
+    """Signal ``k``, one of ``STATE_SIGNAL``, at the output times ``(k_first + r) dt_out``, ``r``
+    from ``first`` to ``stop - 1``, inside the step of ``h`` from ``t`` into ``row[col0 + r]``:
+    :func:`emit`'s value, from the dense output of its one state alone (its coefficients in
+    locals, which the stores to ``row`` cannot change).
+
+    The times are written first and read back: computed inline, ``(k_first + r) dt_out - t``
+    would be contracted into one fused multiply-add, and the fraction would round otherwise
+    than where the time is also recorded (:func:`advance`'s rows of every signal)."""
+    for r in range(first, stop):
+        row[col0 + r] = (k_first + r) * dt_out
+    j = SIGNAL_STATE[k]
+    if j < 0:  # time_s
+        for r in range(first, stop):
+            row[col0 + r] = state_signal(k, row[col0 + r], p)
+        return
+    y0, y1, q2, q3, q4 = work[0, j], work[9, j], work[Q2_ROW, j], work[Q3_ROW, j], work[Q4_ROW, j]
+    for r in range(first, stop):
+        s = _fraction(row[col0 + r], t, h)
+        row[col0 + r] = state_signal(k, _dense_value(y0, y1, q2, q3, q4, s), p)
 
 
 @jit
@@ -569,15 +598,16 @@ def emit(t, x, mode, mem, p, sig, sel, out, col):
 @inline
 def _emit(t, x, mode, mem, p, sig, sel, whole, out, col):
     """:func:`emit` given ``whole = needs_record(sel)``: :func:`record` into the scratch row
-    ``sig`` (1, N_SIGNALS), then the selected columns; else each signal from its one state
-    (:func:`state_signal`), which reads no other slot of ``x``."""
+    ``sig`` (1, N_SIGNALS), then the selected columns; else each signal from the value of
+    its one state (:func:`state_signal`)."""
     if whole:
         record(t, x, mode, mem, p, sig, 0)
         for c in range(sel.shape[0]):
             out[c, col] = sig[0, sel[c]]
     else:
         for c in range(sel.shape[0]):
-            out[c, col] = state_signal(sel[c], t, x, p)
+            j = SIGNAL_STATE[sel[c]]
+            out[c, col] = state_signal(sel[c], t if j < 0 else x[j], p)
 
 
 @jit
@@ -700,19 +730,19 @@ def advance(p, t0, t_end, dt_out, k_first, rtol, atol, max_step, max_steps, meth
         else:
             h_done = h
         t_new = t_stop if hit else t + h_done
-        # outputs inside (t, t_new]
-        while j_out < n_out and (k_first + j_out) * dt_out <= t_new * (1.0 + 1e-13):
-            tk = (k_first + j_out) * dt_out
-            s = min(max((tk - t) / h_done if h_done > 0.0 else 1.0, 0.0), 1.0)
-            if whole:
-                _dense(y, y1, q2, q3, q4, s, yi)
-            else:  # only the states that the signals read
-                for c in range(sel.shape[0]):
-                    j = SIGNAL_STATE[sel[c]]
-                    if j >= 0:
-                        yi[j] = _dense_state(y, y1, q2, q3, q4, s, j)
-            _emit(tk, yi, mode, mem, p, sig, sel, whole, out, col0 + j_out)
-            j_out += 1
+        # outputs inside (t, t_new]: rows j_out to j_stop - 1
+        j_stop = j_out
+        while j_stop < n_out and (k_first + j_stop) * dt_out <= t_new * (1.0 + 1e-13):
+            j_stop += 1
+        if whole:
+            for r in range(j_out, j_stop):
+                tk = (k_first + r) * dt_out
+                _dense(y, y1, q2, q3, q4, _fraction(tk, t, h_done), yi)
+                _emit(tk, yi, mode, mem, p, sig, sel, True, out, col0 + r)
+        else:
+            for c in range(sel.shape[0]):
+                _state_rows(sel[c], t, h_done, work, p, k_first, dt_out, j_out, j_stop, out[c], col0)
+        j_out = j_stop
         for j in range(ns):
             y[j] = y1[j]
             f0[j] = f1[j]

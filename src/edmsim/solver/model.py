@@ -80,7 +80,7 @@ def record(t: float, x: Any, mode: Any, mem: Any, p: Any, out: Any, row: int) ->
     _interface()
 
 
-def state_signal(k: int, t: float, x: Any, p: Any) -> float:
-    """Signal column ``k``, one of :data:`STATE_SIGNAL`, at ``t`` from the state ``x``: what :func:`record`
-    writes there, read from the state ``SIGNAL_STATE[k]`` alone (the other slots of ``x`` may hold anything)."""
+def state_signal(k: int, v: float, p: Any) -> float:
+    """Signal column ``k``, one of :data:`STATE_SIGNAL`, from the value ``v`` of its state ``SIGNAL_STATE[k]``
+    (of ``time_s``: the time): what :func:`record` writes there, in every mode."""
     return _interface()

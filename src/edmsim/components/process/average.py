@@ -89,7 +89,6 @@ COMPONENT = Component(
     outputs=("stop_position_m", "ignition_delay_s", "gap_voltage_v"),
     signals=SIGNALS,
 )
-SIGNAL_STATES = COMPONENT.signal_states()
 
 
 @jit
@@ -135,7 +134,7 @@ def record(t, x, m, c, p, z, on_workpiece, td, row):
 
 
 @inline
-def state_signal(k, x, p):
+def state_signal(k, v, p):
     """Signal ``k`` of :data:`SIGNALS`, one that declares its ``state`` (the surface, the
-    wear): that state of ``x``, as :func:`record` writes it."""
-    return x[SIGNAL_STATES[k]]
+    wear), from the value ``v`` of that state: the state itself, as :func:`record` writes it."""
+    return v
