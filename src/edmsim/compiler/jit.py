@@ -7,6 +7,9 @@
 * ``_nrt=False``: no reference counting. The kernel allocates nothing (the driver passes
   every buffer in), and without this numba's atomic reference counting of the array
   arguments costs more than the arithmetic of a right-hand side.
+* ``no_cfunc_wrapper=True``: no C-callable wrapper of each function (numba builds one for
+  calls by address, which nothing here makes): about 3 s less of the 35-39 s of CPU a
+  composition takes to compile, the compiled code itself unchanged.
 
 numba is imported when it is first needed, not when a module that defines compiled functions
 is imported (``edmsim --help`` and ``edmsim params`` never need it): until then :func:`jit`
@@ -25,7 +28,9 @@ from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
 _Function = TypeVar("_Function", bound=Callable[..., Any])
-_OPTIONS: dict[str, Any] = {"nogil": True, "error_model": "numpy", "_nrt": False, "fastmath": {"contract"}}
+_OPTIONS: dict[str, Any] = {
+    "nogil": True, "error_model": "numpy", "_nrt": False, "fastmath": {"contract"}, "no_cfunc_wrapper": True,
+}
 
 
 class Deferred:
