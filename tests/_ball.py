@@ -12,7 +12,6 @@ GRAVITY_M_S2 = 9.81
 COMPONENT = Component(
     name="ball",
     module=__name__,
-    description="A bouncing ball.",
     params=("initial_height_m", "restitution", "sample_period_s"),
     pack=lambda params: {"initial_height_m": 1.0, "restitution": 0.8, "sample_period_s": 0.01},
     states=(State("height_m", "height"), State("velocity_m_s", "velocity")),

@@ -14,7 +14,6 @@ LAMBDA_PER_S = -1.0e5
 COMPONENT = Component(
     name="prothero",
     module=__name__,
-    description="The Prothero-Robinson test equation.",
     params=("lambda_per_s",),
     pack=lambda params: {"lambda_per_s": LAMBDA_PER_S},
     states=(State("y", "solution"),),

@@ -16,7 +16,6 @@ STOP_M = 0.999
 TOUCH = Component(
     name="touch",
     module=__name__,
-    description="A probe on a harmonic path against a stop.",
     params=("amplitude_m", "angular_frequency_rad_s", "stop_m"),
     pack=lambda params: {
         "amplitude_m": AMPLITUDE_M, "angular_frequency_rad_s": ANGULAR_FREQUENCY_RAD_S, "stop_m": STOP_M,

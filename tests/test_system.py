@@ -232,7 +232,7 @@ def test_an_unknown_name_is_refused_naming_what_it_is_and_the_choices(what: str)
 
 def _part(name: str, inputs: tuple[str, ...] = (), outputs: tuple[str, ...] = (), feed: bool = True) -> Component:
     return Component(
-        name=name, module="tests._none", description=name, inputs=tuple(Input(i) for i in inputs),
+        name=name, module="tests._none", inputs=tuple(Input(i) for i in inputs),
         feedthrough=inputs if feed else (), outputs=outputs,
     )
 

@@ -70,7 +70,6 @@ def pack(params: SystemParams) -> dict[str, float]:
 COMPONENT = Component(
     name="amplifier",
     module=__name__,
-    description="The servo amplifier: the drive dead band (Fig. 5) on the command, then the supply rail.",
     params=PARAMS,
     pack=pack,
     modes=MODES,

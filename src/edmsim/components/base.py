@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Any, overload
 if TYPE_CHECKING:  # pragma: no cover
     from edmsim.config.blocks import SystemParams
 
-__all__ = ["State", "Mode", "Guard", "Signal", "Input", "Component", "registry", "slots"]
+__all__ = ["State", "Mode", "Guard", "Signal", "Input", "Component", "fields_of", "registry", "slots"]
 
 
 @dataclass(frozen=True)
@@ -107,7 +107,6 @@ class Component:
 
     name: str
     module: str
-    description: str
     params: tuple[str, ...] = ()
     pack: Callable[[SystemParams], Mapping[str, float]] = field(default=lambda params: {}, repr=False)
     states: tuple[State, ...] = ()
@@ -189,6 +188,12 @@ def _pack_mismatch(component: str, names: tuple[str, ...], declared: tuple[str, 
     slot, name = next((i, n) for i, n in enumerate(names) if n != declared[i])
     return (f"component {component!r}: its pack gives {name!r} in slot {slot}, where its params declare "
             f"{declared[slot]!r}: give the values in the declared order.")
+
+
+def fields_of(block: object, names: Sequence[str]) -> dict[str, float]:
+    """The parameter slots ``names`` of a component whose slots are fields of ``block`` under
+    the same names, in that order."""
+    return {name: getattr(block, name) for name in names}
 
 
 @overload

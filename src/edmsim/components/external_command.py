@@ -19,7 +19,6 @@ def pack(params: SystemParams) -> dict[str, float]:
 COMPONENT = Component(
     name="external_command",
     module=__name__,
-    description="A held voltage command set from outside the model.",
     params=("command_v",),
     pack=pack,
     outputs=("voltage_cmd_v",),

@@ -32,7 +32,6 @@ def pack(params: SystemParams) -> dict[str, float]:
 COMPONENT = Component(
     name="gap_sensor",
     module=__name__,
-    description=__doc__.split(":")[0] + ".",
     params=PARAMS,
     pack=pack,
     states=(State("measured_gap_voltage_v", "filtered gap voltage"),),

@@ -18,7 +18,6 @@ def pack(params: SystemParams) -> dict[str, float]:
 COMPONENT = Component(
     name="position_reference",
     module=__name__,
-    description=__doc__.split("\n")[0],
     params=("servo_target_position_m",),
     pack=pack,
     inputs=(Input("electrode_position_m"),),

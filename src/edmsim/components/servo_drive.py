@@ -194,7 +194,6 @@ def pack(params: SystemParams) -> dict[str, float]:
 COMPONENT = Component(
     name="servo_drive",
     module=__name__,
-    description=__doc__.split("\n\n")[0],
     params=PARAMS,
     pack=pack,
     states=STATES,

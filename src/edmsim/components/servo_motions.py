@@ -58,7 +58,6 @@ SENSOR_COMPONENT = dataclasses.replace(gap_sensor.COMPONENT, outputs=("sensor_er
 COMPONENT = Component(
     name="servo_motions",
     module=__name__,
-    description=__doc__.split(":")[0] + ".",
     params=PARAMS,
     pack=pack,
     memory=MEMORY,

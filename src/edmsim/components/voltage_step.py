@@ -18,7 +18,6 @@ def pack(params: SystemParams) -> dict[str, float]:
 COMPONENT = Component(
     name="voltage_step",
     module=__name__,
-    description=__doc__.split(":")[0] + ".",
     params=("open_loop_voltage_v",),
     pack=pack,
     outputs=("voltage_cmd_v",),

@@ -336,7 +336,8 @@ def findings(results: Results) -> list[Finding]:
     )
 
 
-def _metricsmarkdown_table(results: Results, experiment: str) -> list[str]:
+def _metrics_table(results: Results, experiment: str) -> list[str]:
+    """The paper's metrics of ``experiment``, linear beside nonlinear, with their ratio."""
     lin, nl = results[experiment]["linear"].reported_metrics, results[experiment]["nonlinear"].reported_metrics
     rows = []
     for name in lin:
@@ -485,7 +486,7 @@ def build_report(results: Results, source: str, figures: Mapping[str, str] | Non
         end_ms = by_model["linear"].time_s[-1] * 1e3
         lines += ["", f"## {spec.title(by_model['nonlinear'].params)} ({spec.figure})", ""]
         lines += [f"Tracked signal `{spec.tracked}`, run for {end_ms:g} ms.", ""]
-        lines += _metricsmarkdown_table(results, spec.name)
+        lines += _metrics_table(results, spec.name)
     lines += ["", *_findings_section(results), "", "## Solver statistics", ""]
     runs = [(e, m, res) for e, by in results.items() for m, res in by.items()]
     keys = list(runs[0][2].stats)

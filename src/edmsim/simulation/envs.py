@@ -151,6 +151,13 @@ def _step_outcome(
     return reward, depth_m, shorted, terminated, not terminated and time_s >= time_limit_end_s
 
 
+def _observed(signals: np.ndarray, space: spaces.Box) -> np.ndarray:
+    """The observation of ``signals`` (one row, or one per copy): float32, clipped to ``space``
+    (NaN stays NaN, as in :func:`_copies_outcome`)."""
+    obs = signals.astype(np.float32)
+    return obs.clip(space.low, space.high, out=obs)
+
+
 _step_outcome_in_python = python_function(_step_outcome)
 """:func:`_step_outcome` in Python, for one environment's step: a call into numba there would cost more than the
 formula (2-5 % of the step)."""
@@ -217,8 +224,7 @@ class EDMGapEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
     def _observation(self) -> np.ndarray:
-        obs = self._row[self._obs_index].astype(np.float32)
-        return obs.clip(self.observation_space.low, self.observation_space.high, out=obs)
+        return _observed(self._row[self._obs_index], self.observation_space)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -295,8 +301,7 @@ class EDMGapVectorEnv(VectorEnv):
         self._time[k], self._steps[k], self._w0[k] = 0.0, 0, s.row[self.env._w_index]
 
     def _observations(self) -> np.ndarray:
-        obs = self._out[:, self.env._obs_index, 0].astype(np.float32)
-        return obs.clip(self.single_observation_space.low, self.single_observation_space.high, out=obs)
+        return _observed(self._out[:, self.env._obs_index, 0], self.single_observation_space)
 
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None

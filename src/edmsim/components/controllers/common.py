@@ -26,7 +26,6 @@ def command_limit(params: SystemParams) -> dict[str, float]:
 
 def controller_component(
     module: str,
-    description: str,
     *,
     params: tuple[str, ...],
     pack: Callable[[SystemParams], Mapping[str, float]],
@@ -42,7 +41,7 @@ def controller_component(
     ``inputs`` in (each fed through unless ``feedthrough`` names fewer), ``voltage_cmd_v``
     out, and the sample clock's time event (``memory`` starts with ``next_event_s``)."""
     return Component(
-        name=module.rpartition(".")[2], module=module, description=description, params=params,
+        name=module.rpartition(".")[2], module=module, params=params,
         pack=pack, states=states, modes=modes, guards=guards, memory=memory, time_event=True,
         inputs=tuple(Input(wire) for wire in inputs), feedthrough=inputs if feedthrough is None else feedthrough,
         outputs=("voltage_cmd_v",), signals=signals,

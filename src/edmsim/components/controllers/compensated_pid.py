@@ -206,8 +206,7 @@ def pack(params: SystemParams) -> dict[str, float]:
 
 
 COMPONENT = controller_component(
-    __name__, "PID with friction feed-forward, a dead-zone inverse and a backlash inverse.",
-    params=PARAMS, pack=pack, memory=pid.MEMORY, states=pid.STATES, modes=MODES, guards=GUARDS,
+    __name__, params=PARAMS, pack=pack, memory=pid.MEMORY, states=pid.STATES, modes=MODES, guards=GUARDS,
     inputs=("control_error_m", "motor_speed_rad_s", "backlash_deflection_rad"),
     signals=(
         Signal("compensation_v", "friction feed-forward and dead-zone inverse added to the PID"),

@@ -105,8 +105,8 @@ def pack(params: SystemParams) -> dict[str, float]:
 
 
 COMPONENT = controller_component(
-    __name__, "Fuzzy PD gap controller (zero-order Sugeno, 5 x 5 rules).", params=PARAMS, pack=pack,
-    memory=MEMORY, states=STATES, signals=(Signal("fuzzy_output", "normalised fuzzy output U in [-1, 1]"),),
+    __name__, params=PARAMS, pack=pack, memory=MEMORY, states=STATES,
+    signals=(Signal("fuzzy_output", "normalised fuzzy output U in [-1, 1]"),),
 )
 
 

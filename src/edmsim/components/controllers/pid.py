@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from edmsim.compiler.jit import jit
-from edmsim.components.base import Guard, Mode, State, slots
+from edmsim.components.base import Guard, Mode, State, fields_of, slots
 from edmsim.components.controllers.common import COMMAND_LIMIT, command_limit, controller_component
 from edmsim.components.controllers.filters import DERIVATIVE_FILTER_TIME
 from edmsim.components.nonlinearities import saturation
@@ -96,18 +96,11 @@ def pack(params: SystemParams) -> dict[str, float]:
 
 def pack_gains(c: Any, params: SystemParams) -> dict[str, float]:
     """The PID slots from any block with the PID's gain fields, and the amplifier's input range."""
-    return {
-        "kp_v_per_m": c.kp_v_per_m,
-        "ki_v_per_m_s": c.ki_v_per_m_s,
-        "kd_v_s_per_m": c.kd_v_s_per_m,
-        "derivative_filter_time_s": c.derivative_filter_time_s,
-        "sample_period_s": c.sample_period_s,
-        **command_limit(params),
-    }
+    return {**fields_of(c, PARAMS[: -len(COMMAND_LIMIT)]), **command_limit(params)}
 
 
 COMPONENT = controller_component(
-    __name__, __doc__.split(":")[0] + ".", params=PARAMS, pack=pack, memory=MEMORY, states=STATES, modes=MODES,
+    __name__, params=PARAMS, pack=pack, memory=MEMORY, states=STATES, modes=MODES,
     guards=(Guard("integrator", "clamp margin: limit minus |u|, or the error pushing u back", same_surface=True),),
 )
 

@@ -239,9 +239,8 @@ def pack(params: SystemParams) -> dict[str, float]:
 
 
 COMPONENT = controller_component(
-    __name__, "Self-tuning regulator: RLS identification of the gap's gain and pole placement, sampled.",
-    params=PARAMS, pack=pack, memory=MEMORY, inputs=("control_error_m", "electrode_position_m"), feedthrough=(),
-    signals=SIGNALS,
+    __name__, params=PARAMS, pack=pack, memory=MEMORY, inputs=("control_error_m", "electrode_position_m"),
+    feedthrough=(), signals=SIGNALS,
 )
 
 

@@ -98,8 +98,7 @@ def pack(params: SystemParams) -> dict[str, float]:
 
 
 COMPONENT = controller_component(
-    __name__, "Sliding-mode controller with a boundary layer.", params=PARAMS, pack=pack, memory=MEMORY,
-    states=STATES, modes=MODES, guards=GUARDS,
+    __name__, params=PARAMS, pack=pack, memory=MEMORY, states=STATES, modes=MODES, guards=GUARDS,
     signals=(Signal("sliding_surface_m_s", "sliding variable s = de/dt + lambda e"),),
 )
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import jit
-from edmsim.components.base import Component, Input, Signal, State, slots
+from edmsim.components.base import Component, Input, Signal, State, fields_of, slots
 from edmsim.components.friction.stribeck import (
     BREAKAWAY_TORQUE,
     COULOMB_TORQUE,
@@ -106,24 +106,15 @@ S_Z, S_TF, S_EBR = slots(SIGNALS, *(s.name for s in SIGNALS))
 
 
 def pack(params: SystemParams) -> dict[str, float]:
-    """Parameter slots of the ``[friction]`` block (a LuGre block)."""
+    """Parameter slots of the ``[friction]`` block (a LuGre block): its switch, then its fields by name."""
     fr = params.friction
     assert isinstance(fr, LuGreParams)
-    return {
-        "lugre_on": float(fr.enabled),
-        "coulomb_torque_nm": fr.coulomb_torque_nm,
-        "breakaway_torque_nm": fr.breakaway_torque_nm,
-        "stribeck_velocity_rad_s": fr.stribeck_velocity_rad_s,
-        "bristle_stiffness_nm_per_rad": fr.bristle_stiffness_nm_per_rad,
-        "bristle_damping_nm_s_per_rad": fr.bristle_damping_nm_s_per_rad,
-        "viscous_friction_nm_s_per_rad": fr.viscous_friction_nm_s_per_rad,
-    }
+    return {"lugre_on": float(fr.enabled), **fields_of(fr, PARAMS[1:])}
 
 
 COMPONENT = Component(
     name="lugre_friction",
     module=__name__,
-    description="LuGre friction at the motor shaft: a bristle state z, no stuck mode.",
     params=PARAMS,
     pack=pack,
     states=STATES,

@@ -17,23 +17,21 @@ from typing import TYPE_CHECKING
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Input, Signal, State, slots
 from edmsim.components.process.equations import (
+    GENERATOR_PARAMS,
     gap_voltage_v,
+    generator_slots,
     ignition_delay_s,
     removal_rate_m3_s,
     sparking_frequency_hz,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
-    from edmsim.config.blocks import ProcessParams, SystemParams
+    from edmsim.config.blocks import SystemParams
 
 KIND = "average"
 """The process model's ``process.model``: its name in the registry and in parameter files."""
 
-PARAMS = (
-    "open_circuit_voltage_v", "arc_voltage_v", "short_circuit_voltage_v", "gap_current_a", "pulse_on_time_s",
-    "pulse_off_time_s", "removal_constant", "material_factor_m3_per_j", "electrode_area_m2", "breakdown_coefficient",
-    "breakdown_exponent", "fixed_sparking_frequency", "wear_ratio",
-)
+PARAMS = (*GENERATOR_PARAMS, "fixed_sparking_frequency", "wear_ratio")
 VMAX, VARC, VSHORT, IGAP, TON, TOFF, CREM, ALPHA, AREA, BDC, BDE, FS_FIXED, WEAR = slots(PARAMS, *PARAMS)
 STATES = (
     State("workpiece_position_m", "workpiece surface position w", scale=1e-6),
@@ -59,27 +57,9 @@ def pack(params: SystemParams) -> dict[str, float]:
     }
 
 
-def generator_slots(pr: ProcessParams) -> dict[str, float]:
-    """The slots of the generator and the breakdown law of ``[process]`` that both process models read."""
-    return {
-        "open_circuit_voltage_v": pr.open_circuit_voltage_v,
-        "arc_voltage_v": pr.arc_voltage_v,
-        "short_circuit_voltage_v": pr.short_circuit_voltage_v,
-        "gap_current_a": pr.gap_current_a,
-        "pulse_on_time_s": pr.pulse_on_time_s,
-        "pulse_off_time_s": pr.pulse_off_time_s,
-        "removal_constant": pr.removal_constant,
-        "material_factor_m3_per_j": pr.material_factor_m3_per_j,
-        "electrode_area_m2": pr.electrode_area_m2,
-        "breakdown_coefficient": pr.breakdown_coefficient,
-        "breakdown_exponent": pr.breakdown_exponent,
-    }
-
-
 COMPONENT = Component(
     name="average_process",
     module=__name__,
-    description=__doc__.split(":")[0] + ".",
     params=PARAMS,
     pack=pack,
     states=STATES,

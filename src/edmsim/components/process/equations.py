@@ -9,14 +9,17 @@ import math
 from typing import TYPE_CHECKING
 
 from edmsim.compiler.jit import jit
+from edmsim.components.base import fields_of
 
 if TYPE_CHECKING:  # pragma: no cover
-    from edmsim.config.blocks import SystemParams
+    from edmsim.config.blocks import ProcessParams, SystemParams
 
 __all__ = [
+    "GENERATOR_PARAMS",
     "gap_for_ignition_delay_m",
     "gap_voltage_slope_v_per_m",
     "gap_voltage_v",
+    "generator_slots",
     "ignition_delay_s",
     "reference_gap_m",
     "reference_voltage_v",
@@ -105,6 +108,20 @@ def removal_rate_m3_s(
     .. math:: \\dot V = C\\, \\alpha\\, V_{arc}\\, I_{gap}\\, F_s\\, t_{on}
     """
     return removal_constant * material_factor_m3_per_j * arc_v * gap_current_a * sparking_frequency * on_time_s
+
+
+GENERATOR_PARAMS = (
+    "open_circuit_voltage_v", "arc_voltage_v", "short_circuit_voltage_v", "gap_current_a", "pulse_on_time_s",
+    "pulse_off_time_s", "removal_constant", "material_factor_m3_per_j", "electrode_area_m2", "breakdown_coefficient",
+    "breakdown_exponent",
+)
+"""The slots of the generator and the breakdown law of ``[process]`` that both process models
+read first, each the block's field of the same name."""
+
+
+def generator_slots(pr: ProcessParams) -> dict[str, float]:
+    """The values of :data:`GENERATOR_PARAMS` in block ``pr``."""
+    return fields_of(pr, GENERATOR_PARAMS)
 
 
 def reference_gap_m(params: SystemParams) -> float:

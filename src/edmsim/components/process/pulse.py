@@ -48,7 +48,13 @@ import numpy as np
 
 from edmsim.compiler.jit import inline, jit
 from edmsim.components.base import Component, Input, Signal, slots
-from edmsim.components.process.equations import gap_voltage_v, ignition_delay_s
+from edmsim.components.process.equations import (
+    GENERATOR_PARAMS,
+    gap_voltage_v,
+    generator_slots,
+    ignition_delay_s,
+    reference_gap_m,
+)
 from edmsim.components.process.rng import uniform
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -75,9 +81,7 @@ KIND = "pulse"
 """The process model's ``process.model``: its name in the registry and in parameter files."""
 
 PARAMS = (
-    "open_circuit_voltage_v", "arc_voltage_v", "short_circuit_voltage_v", "gap_current_a", "pulse_on_time_s",
-    "pulse_off_time_s", "removal_constant", "material_factor_m3_per_j", "electrode_area_m2", "breakdown_coefficient",
-    "breakdown_exponent", "reference_gap_m",
+    *GENERATOR_PARAMS, "reference_gap_m",
     "window_s", "seed", "delay_law", "weibull_shape", "weibull_scale_per_mean", "open_timeout_s", "crater_sigma",
     "arcs_on", "clean_arc_probability", "arc_removal_fraction", "debris_on", "flushing_time_s",
     "debris_delay_fraction", "debris_arc_fraction", "debris_bridge_fraction",
@@ -138,9 +142,6 @@ def weibull_scale_per_mean(shape: float) -> float:
 
 def pack(params: SystemParams) -> dict[str, float]:
     """The process's slots: the generator of ``[process]``, the laws of ``[pulse]``."""
-    from edmsim.components.process.average import generator_slots
-    from edmsim.components.process.equations import reference_gap_m
-
     pr, pu = params.process, params.pulse
     return {
         **generator_slots(pr),
@@ -176,7 +177,6 @@ def pack(params: SystemParams) -> dict[str, float]:
 COMPONENT = Component(
     name="pulse_process",
     module=__name__,
-    description=__doc__.split(":")[0] + ".",
     params=PARAMS,
     pack=pack,
     memory=MEMORY,
