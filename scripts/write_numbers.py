@@ -536,13 +536,20 @@ def _range(low: float, high: float) -> str:
     return f"{num(low, '.1g')}-{num(high, '.1g')}"
 
 
-def render_findings_summary(work: Path) -> str:
-    """The findings sentence (docs/guide/calibration.md): what held within the cited ranges and beyond."""
+def _findings_held(work: Path) -> tuple[Search, Search, list[str], np.ndarray, list[str], int]:
+    """The two searches, search 1's findings, its candidates that make all hold, the findings
+    that held in no candidate of either search, and the most any adequately tuned set holds."""
     first, wide = _searches(work)
     findings = list(first.findings)
     every = np.logical_and.reduce([first.held(g) for g in findings])
     never = [g for g in findings if not first.held(g).any() and not wide.held(g).any()]
     most = max(int(s.count()[s.tuned].max(initial=0)) for s in (first, wide))
+    return first, wide, findings, every, never, most
+
+
+def render_findings_summary(work: Path) -> str:
+    """The findings sentence (docs/guide/calibration.md): what held within the cited ranges and beyond."""
+    first, wide, findings, every, never, most = _findings_held(work)
     candidates = len(first.history) + len(wide.history)
     if every.any():
         opening = (f"Within those ranges {int(every.sum())} of search 1's {len(first.history)} candidates make all "
@@ -560,11 +567,7 @@ def render_findings_summary(work: Path) -> str:
 
 def render_findings_answer(work: Path) -> str:
     """The calibration page's answer: which findings never held, how many the best sets hold."""
-    first, wide = _searches(work)
-    findings = list(first.findings)
-    every = np.logical_and.reduce([first.held(g) for g in findings])
-    never = [g for g in findings if not first.held(g).any() and not wide.held(g).any()]
-    most = max(int(s.count()[s.tuned].max(initial=0)) for s in (first, wide))
+    first, _, findings, every, never, most = _findings_held(work)
     answer = (f"**Answer: no set within the ranges makes all {len(findings)} hold.**" if not every.any() else
               f"**Answer: {int(every.sum())} candidates within the ranges make all {len(findings)} hold.**")
     named = listing([f"{g} ({first.label(g).split(None, 1)[-1]})" for g in never])
