@@ -192,7 +192,12 @@ def _pack_mismatch(component: str, names: tuple[str, ...], declared: tuple[str, 
 
 def fields_of(block: object, names: Sequence[str]) -> dict[str, float]:
     """The parameter slots ``names`` of a component whose slots are fields of ``block`` under
-    the same names, in that order."""
+    the same names, in that order.
+
+    >>> from types import SimpleNamespace
+    >>> fields_of(SimpleNamespace(a_m=1.0, b_s=2.0), ("b_s", "a_m"))
+    {'b_s': 2.0, 'a_m': 1.0}
+    """
     return {name: getattr(block, name) for name in names}
 
 
