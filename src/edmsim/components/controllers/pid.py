@@ -74,9 +74,9 @@ class PIDParams(ControllerParams):
 
 Params = PIDParams
 
-PARAMS = (
-    "kp_v_per_m", "ki_v_per_m_s", "kd_v_s_per_m", "derivative_filter_time_s", "sample_period_s", *COMMAND_LIMIT,
-)
+GAINS = ("kp_v_per_m", "ki_v_per_m_s", "kd_v_s_per_m", "derivative_filter_time_s", "sample_period_s")
+"""The PID's slots that are its block's fields of the same names."""
+PARAMS = (*GAINS, *COMMAND_LIMIT)
 KP, KI, KD, TF, TSAMP, SAT_ON, VLIM = slots(PARAMS, *PARAMS)
 STATES = (
     State("pid_integral_v", "PID integral term"),
@@ -96,7 +96,7 @@ def pack(params: SystemParams) -> dict[str, float]:
 
 def pack_gains(c: Any, params: SystemParams) -> dict[str, float]:
     """The PID slots from any block with the PID's gain fields, and the amplifier's input range."""
-    return {**fields_of(c, PARAMS[: -len(COMMAND_LIMIT)]), **command_limit(params)}
+    return {**fields_of(c, GAINS), **command_limit(params)}
 
 
 COMPONENT = controller_component(
